@@ -5,12 +5,18 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export TF_CPP_MIN_LOG_LEVEL ?= 2
 
-.PHONY: install test demo train-chalearn train-praxis notebooks bench lint clean
+comma := ,
+EXTRAS := mediapipe,dev,notebooks
+LOCK := requirements.lock
 
-$(STAMP): setup.cfg pyproject.toml
+.PHONY: install lock test test-latest demo train-chalearn train-praxis notebooks bench lint clean
+
+# Every install goes through the committed lock (pip constraints): make test, make demo
+# and CI get exactly the versions the suite passed with.
+$(STAMP): setup.cfg pyproject.toml setup.py $(LOCK)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --upgrade pip setuptools wheel
-	$(PY) -m pip install -e ".[mediapipe,dev,notebooks]"
+	$(PY) -m pip install -q -c $(LOCK) pip setuptools wheel
+	$(PY) -m pip install -c $(LOCK) -e ".[$(EXTRAS)]"
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -40,7 +46,19 @@ bench: $(STAMP)
 	$(PY) -m stadnet_keras.cli bench $(BENCH_ARGS)
 
 lint: $(STAMP)
-	$(PY) -m compileall -q stadnet_keras tests benchmarks
+	$(VENV)/bin/ruff check stadnet_keras tests benchmarks
+
+# Re-resolve the lock from setup.cfg's ranges for Python 3.11 on x86-64 Linux (uv from PyPI).
+lock:
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q "uv>=0.5,<1"
+	$(VENV)/bin/uv pip compile setup.cfg $(foreach extra,$(subst $(comma), ,$(EXTRAS)),--extra $(extra)) \
+		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --annotation-style line -o $(LOCK)
+
+# Drift found early: the suite in fresh venvs with the newest versions the ranges allow,
+# then with the upper bounds lifted.  Not part of CI; logs in .venv-latest*/pytest.log.
+test-latest:
+	bash tools/test_latest.sh
 
 clean:
-	rm -rf build dist *.egg-info demo_output .pytest_cache
+	rm -rf build dist *.egg-info demo_output .pytest_cache stadnet_keras/_weights

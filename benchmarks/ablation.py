@@ -72,7 +72,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seeds", default="7", help="comma-separated training seeds")
     args = parser.parse_args(argv)
     summary = run(args.demo, tuple(int(seed) for seed in args.seeds.split(",")))
-    print(f"| arm | test top-1 (seeds) | mean |\n|---|---|---|")
+    print("| arm | test top-1 (seeds) | mean |\n|---|---|---|")
     for arm in ("fused", "pose_only", "hands_only"):
         values = ", ".join(f"{value:.3f}" for value in summary[arm]["top1"])
         print(f"| {arm} | {values} | {summary[arm]['mean']:.3f} |")

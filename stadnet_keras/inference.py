@@ -288,7 +288,7 @@ class Recognizer:
             video: any file OpenCV reads (any resolution and frame rate).
             pose_dir: folder of OpenPose JSON for this video (else the pose backend runs).
             top_k: number of dynamic gestures reported.
-            render: path of an overlay video (``.mp4``/``.avi``) or a ``.png`` frame to write.
+            render: path of an overlay video (``.webm`` plays in browsers, ``.mp4``/``.avi``) or a ``.png`` frame to write.
 
         Returns:
             A JSON-serialisable dict: ``video``, ``frames``, ``fps``, ``dynamic`` (top-k

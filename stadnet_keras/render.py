@@ -172,7 +172,7 @@ def render_overlay(
 
 
 def write_overlay_video(path, frames: Iterable[np.ndarray], fps: float) -> Path:
-    """Write overlay frames as a video (``.mp4`` mp4v, ``.avi`` MJPG), atomically."""
+    """Write overlay frames as a video (``.webm`` VP9 plays in browsers; see ``video.FOURCC``), atomically."""
     from stadnet_keras.video import write_video
 
     return write_video(path, frames, fps)

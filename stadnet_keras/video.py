@@ -6,6 +6,7 @@ Every error names the file and, where it applies, the frame.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import tempfile
@@ -102,44 +103,120 @@ def read_video(path, max_frames: int | None = None, min_frames: int = 1) -> tupl
     return array, dataclasses.replace(info, frame_count=len(frames), height=array.shape[1], width=array.shape[2])
 
 
-def write_video(path, frames, fps: float) -> Path:
-    """Write RGB frames to a video file atomically (``.mp4`` as mp4v, ``.avi`` as MJPG).
+#: container suffix -> OpenCV fourcc.  ``.webm`` (VP9) is what current browsers play and
+#: what the ``opencv-contrib-python`` wheel encodes (its FFmpeg has no H.264 encoder);
+#: ``.mp4``/``.mov`` get MPEG-4 Part 2 (``mp4v``), which desktop players open but Chrome
+#: and Firefox do not; ``.avi``/``.mkv`` get Motion-JPEG.
+FOURCC = {"webm": "VP90", "mp4": "mp4v", "mov": "mp4v", "avi": "MJPG", "mkv": "MJPG"}
+
+#: the suffix overlays are written with unless the user names another one
+BROWSER_SUFFIX = ".webm"
+
+
+@contextlib.contextmanager
+def _stderr_silenced():
+    """Send file descriptor 2 to /dev/null for the block (C libraries print there directly)."""
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+class VideoWriter:
+    """Write RGB frames to a video file frame by frame, published atomically on close.
+
+    The frames go to a hidden temporary file beside ``path``; :meth:`close` renames it to
+    ``path`` (with the usual file mode), so a reader never sees half a video and an
+    interrupted run leaves the previous file untouched.  The suffix picks the codec
+    (:data:`FOURCC`).
 
     Args:
-        path: output file; its suffix chooses the codec.
+        path: output file; ``.webm`` (VP9, plays in browsers), ``.mp4``/``.mov`` (mp4v),
+            ``.avi``/``.mkv`` (MJPG).
+        fps: frame rate written in the container.
+
+    Example:
+
+    >>> with VideoWriter("overlay.webm", fps=10) as writer:   # doctest: +SKIP
+    ...     for frame in frames:
+    ...         writer.write(frame)
+    """
+
+    def __init__(self, path, fps: float):
+        self.path = Path(path)
+        suffix = self.path.suffix.lower().lstrip(".")
+        if suffix not in FOURCC:
+            raise ValueError(
+                f"{self.path}: expected a video suffix among {sorted('.' + key for key in FOURCC)}. "
+                f"Received: {self.path.suffix!r}"
+            )
+        self.fourcc = FOURCC[suffix]
+        self.fps = float(fps)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        handle, self.temporary = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=self.path.suffix)
+        os.close(handle)
+        self._writer = None
+        self.size = None
+        self.frames_written = 0
+
+    def write(self, frame) -> None:
+        """Append one ``(H, W, 3)`` uint8 RGB frame (every frame the size of the first)."""
+        cv2 = _cv2()
+        frame = np.asarray(frame)
+        index = self.frames_written
+        if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+            raise ValueError(f"{self.path}: frame {index} must be (H, W, 3) uint8 RGB. Received: {frame.shape} {frame.dtype}")
+        if self._writer is None:
+            self.size = (frame.shape[1], frame.shape[0])
+            with _stderr_silenced():  # FFmpeg prints "tag VP90 is not supported" and then writes VP9 anyway
+                self._writer = cv2.VideoWriter(self.temporary, cv2.VideoWriter_fourcc(*self.fourcc), self.fps, self.size)
+            if not self._writer.isOpened():
+                raise ValueError(f"{self.path}: OpenCV cannot write {self.fourcc} video. Received: suffix {self.path.suffix!r}")
+        elif (frame.shape[1], frame.shape[0]) != self.size:
+            raise ValueError(
+                f"{self.path}: frame {index} has size {frame.shape[1]}x{frame.shape[0]}, expected "
+                f"{self.size[0]}x{self.size[1]}. Received: a different size"
+            )
+        self._writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        self.frames_written += 1
+
+    def close(self, keep: bool = True) -> Path | None:
+        """Finish the file and publish it (``keep``), or discard it; returns the path published."""
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            writer.release()
+        try:
+            if keep:
+                if writer is None:
+                    raise ValueError(f"{self.path}: no frames to write. Received: an empty frame list")
+                publish(self.temporary, self.path)
+                return self.path
+            return None
+        finally:
+            if os.path.exists(self.temporary):
+                os.unlink(self.temporary)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, traceback):
+        self.close(keep=exc_type is None)
+        return False
+
+
+def write_video(path, frames, fps: float) -> Path:
+    """Write RGB frames to a video file atomically (the suffix picks the codec, :data:`FOURCC`).
+
+    Args:
+        path: output file (``.webm`` plays in browsers).
         frames: iterable of ``(H, W, 3)`` uint8 RGB frames, all the same size.
         fps: frame rate written in the container.
     """
-    cv2 = _cv2()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fourcc = {"avi": "MJPG", "mp4": "mp4v", "mov": "mp4v", "mkv": "MJPG"}.get(path.suffix.lower().lstrip("."), "mp4v")
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(handle)
-    writer = None
-    try:
-        for index, frame in enumerate(frames):
-            frame = np.asarray(frame)
-            if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
-                raise ValueError(
-                    f"{path}: frame {index} must be (H, W, 3) uint8 RGB. Received: {frame.shape} {frame.dtype}"
-                )
-            if writer is None:
-                size = (frame.shape[1], frame.shape[0])
-                writer = cv2.VideoWriter(temporary, cv2.VideoWriter_fourcc(*fourcc), float(fps), size)
-                if not writer.isOpened():
-                    raise ValueError(f"{path}: OpenCV cannot write this format. Received: suffix {path.suffix!r}")
-            elif (frame.shape[1], frame.shape[0]) != size:
-                raise ValueError(f"{path}: frame {index} has size {frame.shape[1]}x{frame.shape[0]}, expected {size[0]}x{size[1]}. Received: a different size")
-            writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-        if writer is None:
-            raise ValueError(f"{path}: no frames to write. Received: an empty frame list")
-        writer.release()
-        writer = None
-        publish(temporary, path)
-    finally:
-        if writer is not None:
-            writer.release()
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-    return path
+    with VideoWriter(path, fps) as writer:
+        for frame in frames:
+            writer.write(frame)
+    return writer.path

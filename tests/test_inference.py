@@ -16,7 +16,6 @@ keras = pytest.importorskip("keras")
 from stadnet_keras.cli import main as cli_main  # noqa: E402
 from stadnet_keras.data.sequences import pad_or_trim  # noqa: E402
 from stadnet_keras.data.synthetic import make_subjects, make_video  # noqa: E402
-from stadnet_keras.hands import video_features  # noqa: E402
 from stadnet_keras.inference import Recognizer, load_run  # noqa: E402
 from stadnet_keras.models.embed import embed_frames  # noqa: E402
 from stadnet_keras.pose.keypoints import write_openpose_dir  # noqa: E402

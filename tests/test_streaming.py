@@ -31,7 +31,7 @@ from stadnet_keras.pose.keypoints import L_SHOULDER, R_SHOULDER  # noqa: E402
 from stadnet_keras.spotting import Segment, SpottingConfig, match_segments, motion_energy, segment_scores  # noqa: E402
 from stadnet_keras.streaming import StreamRecognizer, scale_spotting  # noqa: E402
 
-from tests.run_helpers import CLASS_NAMES, EMBEDDING_DIM, SIZE, make_tiny_run, tiny_depth_estimators  # noqa: E402
+from tests.run_helpers import CLASS_NAMES, EMBEDDING_DIM, SIZE, make_tiny_run  # noqa: E402
 #: Floor of precision and recall of the spotted segments (IoU >= 0.5) on the module's
 #: 6-gesture stream. With the default SpottingConfig, streams of 16 gestures give 0.95-0.98
 #: (the SpottingConfig docstring); one missed or one extra segment out of 6 is 0.83, so
@@ -277,7 +277,7 @@ def test_stream_command_writes_jsonl_render_and_latency(tiny_run, tmp_path, caps
 
     stream = make_synthetic_stream(clips=2, seed=8, rest_frames=(12, 14), min_frames=22, max_frames=26)
     paths = stream.write(tmp_path, "clip")
-    jsonl, render = tmp_path / "out.jsonl", tmp_path / "overlay.mp4"
+    jsonl, render = tmp_path / "out.jsonl", tmp_path / "overlay.webm"
     code = cli_main(["stream", "--source", str(paths["video"]), "--pose-dir", str(paths["pose_dir"]), "--run",
                      str(tiny_run["run"]), "--depth-weights", str(tiny_run["depth_dir"]), "--jsonl", str(jsonl),
                      "--render", str(render)])

@@ -82,7 +82,7 @@ def run(args) -> int:
           ["evaluate", "--run", str(train_run), "--split", "test", "--out", str(evaluation), "--dataset", "custom",
            "--videos", str(synth / test_clip), "--pose-root", str(clip_pose.parent)],
           done=evaluation / "results.md")
-    rendered = out / "prediction.mp4"
+    rendered = out / "prediction.webm"
     _step("7/7 predict one held-out clip end to end, with an overlay video",
           ["predict", str(synth / test_clip), "--run", str(train_run), "--pose-dir", str(clip_pose),
            "--render", str(rendered), "--output", str(out / "prediction.json"), "--no-static"])

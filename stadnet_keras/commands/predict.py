@@ -12,7 +12,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("video", help="any video file OpenCV reads (any resolution and frame rate)")
     parser.add_argument("--run", required=True, help="training run directory (head.keras, static_detector.keras, ...)")
     parser.add_argument("--pose-dir", default=None, help="OpenPose JSON of this video (else MediaPipe Holistic runs)")
-    parser.add_argument("--render", default=None, help="write an overlay video (.mp4/.avi) or one .png frame")
+    parser.add_argument("--render", default=None, help="write an overlay video (.webm plays in browsers; .mp4/.avi) or one .png frame")
     parser.add_argument("--top-k", type=int, default=5, help="dynamic gestures listed (default 5)")
     parser.add_argument("--backend", default="mediapipe", help="pose backend when --pose-dir is not given")
     parser.add_argument("--depth-weights", default=None, help="depth estimator folder (default: shipped weights/depth)")

@@ -9,7 +9,7 @@ results written as soon as they come out:
   "in_gesture", "processing_ms"}`` and ``{"type": "gesture", "start", "end", "label",
   "index", "score", "top_k", "reported_at", "delay_frames", "delay_ms", "wall_delay_ms"}``;
 - every gesture also as one line on stdout;
-- ``--render OUT.mp4``: an overlay video (skeleton, hand boxes, static labels, the current /
+- ``--render OUT.webm``: an overlay video (skeleton, hand boxes, static labels, the current /
   last dynamic gesture), written frame by frame;
 - at the end (end of the file, or Ctrl-C on a camera), the latency summary: per-frame
   processing time and end-of-gesture-to-report delay.
@@ -25,7 +25,7 @@ the frame rate.
 
 Example:
     ``stadnet stream --source 0 --run runs/demo/train --jsonl live.jsonl``
-    ``stadnet stream --source clip.avi --pose-dir clip_pose/ --run RUN --render overlay.mp4``
+    ``stadnet stream --source clip.avi --pose-dir clip_pose/ --run RUN --render overlay.webm``
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ import argparse
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 SPOTTING_OPTIONS = (
@@ -54,7 +53,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     defaults = SpottingConfig()
     parser.add_argument("--source", required=True, help="camera index (0, 1, ...) or a video file")
     parser.add_argument("--run", required=True, help="training run directory (head.keras, static_detector.keras, ...)")
-    parser.add_argument("--render", default=None, help="write an overlay video (.mp4 / .avi)")
+    parser.add_argument("--render", default=None, help="write an overlay video (.webm plays in browsers; .mp4 / .avi also work)")
     parser.add_argument("--jsonl", default=None, help="write frame and gesture records as JSON lines")
     parser.add_argument("--pose-dir", default=None, help="OpenPose JSON per frame of the video (else MediaPipe Holistic runs)")
     parser.add_argument("--backend", default="mediapipe", help="pose backend when --pose-dir is not given (default mediapipe)")
@@ -170,38 +169,6 @@ class _AtomicText:
         os.replace(self.partial, self.path)
 
 
-class _VideoSink:
-    """An overlay video written frame by frame to a temporary file, renamed on close."""
-
-    def __init__(self, path, fps: float):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.fps = float(fps)
-        handle, self.temporary = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=self.path.suffix)
-        os.close(handle)
-        self.writer = None
-        self.size = None
-
-    def write(self, frame) -> None:
-        import cv2
-
-        if self.writer is None:
-            fourcc = {"avi": "MJPG", "mkv": "MJPG"}.get(self.path.suffix.lower().lstrip("."), "mp4v")
-            self.size = (frame.shape[1], frame.shape[0])
-            self.writer = cv2.VideoWriter(self.temporary, cv2.VideoWriter_fourcc(*fourcc), self.fps, self.size)
-            if not self.writer.isOpened():
-                raise ValueError(f"{self.path}: OpenCV cannot write this format. Received: suffix {self.path.suffix!r}")
-        self.writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
-
-    def close(self, keep: bool = True) -> None:
-        if self.writer is not None:
-            self.writer.release()
-        if keep and self.writer is not None:
-            os.replace(self.temporary, self.path)
-        elif os.path.exists(self.temporary):
-            os.unlink(self.temporary)
-
-
 def _label(entry):
     return None if entry is None else f"{entry['label']} {entry['probability']:.2f}"
 
@@ -251,6 +218,7 @@ def spotting_from_args(args, fps: float):
 
 def run(args) -> int:
     from stadnet_keras.streaming import StreamRecognizer
+    from stadnet_keras.video import VideoWriter
 
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1. Received: {args.max_frames}")
@@ -277,7 +245,7 @@ def run(args) -> int:
               f"{'OpenPose JSON ' + str(args.pose_dir) if keypoints is not None else args.backend}; {spotting}",
               file=sys.stderr)
         jsonl = _AtomicText(args.jsonl) if args.jsonl else None
-        sink = _VideoSink(args.render, fps) if args.render else None
+        sink = VideoWriter(args.render, fps) if args.render else None
         state = {"last": None}
 
         def emit(results, events):

@@ -87,7 +87,7 @@ def merge_files(inputs: Sequence, out, compression="lzf") -> Path:
                 handle = handles[i]
                 for index in range(handle["label"].shape[0]):
                     sample = {}
-                    for name, (shape, dtype) in schema.items():
+                    for name in schema:
                         value = handle[name][index]
                         sample[name] = value.decode("utf-8") if isinstance(value, bytes) else value
                     writer.write(position, **sample)

@@ -390,9 +390,13 @@ def _version() -> str:
 
 
 def default_weights_directory() -> Path:
-    """``$STADNET_WEIGHTS/depth`` when the variable is set, else ``<project root>/weights/depth``.
+    """Where the shipped depth estimators are, in this order of preference:
 
-    If ``$STADNET_WEIGHTS`` itself holds the estimator files it is used as is.
+    1. ``$STADNET_WEIGHTS/depth`` when the variable is set (``$STADNET_WEIGHTS`` itself
+       when it holds the estimator files);
+    2. ``stadnet_keras/_weights/depth`` inside an installed wheel (``setup.py`` copies
+       the repository's ``weights/`` there at build time);
+    3. ``<repository>/weights/depth`` in a checkout or an editable install.
     """
     root = os.environ.get(WEIGHTS_ENV)
     if root:
@@ -400,7 +404,11 @@ def default_weights_directory() -> Path:
         if (root / CONFIG_FILE).is_file():
             return root
         return root / "depth"
-    return Path(__file__).resolve().parents[2] / "weights" / "depth"
+    package = Path(__file__).resolve().parents[1]
+    installed = package / "_weights" / "depth"
+    if (installed / CONFIG_FILE).is_file():
+        return installed
+    return package.parent / "weights" / "depth"
 
 
 @functools.lru_cache(maxsize=4)

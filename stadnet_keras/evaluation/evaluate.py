@@ -5,6 +5,8 @@ video of one split of an embeddings HDF5 file, and writes into ``OUT``:
 
 - ``metrics.json``: scalar metrics, top-1 per split, timings, devices, provenance;
 - ``per_class.csv``: support, accuracy and most confused class of every class;
+- ``classification_report.json``: precision, recall, F1 and support per class
+  (scikit-learn's ``classification_report``);
 - ``confusion.csv`` (row-normalised) and ``confusion_counts.csv``; ``confusion.png``;
 - ``predictions.csv``: one row per video (label, prediction, probabilities, top 5);
 - ``training_curves.png`` from ``RUN/history.csv`` (when the run has one);
@@ -550,6 +552,8 @@ def evaluate_run(
         written.append(name)
 
     write_text("per_class.csv", per_class_csv(per_class))
+    report = metrics_lib.classification_report(labels[labelled], predictions, num_classes, class_names)
+    write_text("classification_report.json", json.dumps(report, indent=2) + "\n")
     write_text("confusion.csv", matrix_csv(normalised, class_names, digits=6))
     write_text("confusion_counts.csv", matrix_csv(counts, class_names))
     write_text("predictions.csv", predictions_csv(videos, labels, probabilities, class_names))

@@ -1,4 +1,14 @@
-"""Classification metrics for dynamic gestures, vectorised NumPy.
+"""Classification metrics for dynamic gestures, on scikit-learn (no Keras import).
+
+Confusion matrices, per-class recall, mean class accuracy and the per-class report are
+computed by :mod:`sklearn.metrics` (``confusion_matrix``, ``balanced_accuracy_score``,
+``classification_report``); this module adds input checks with "Received:" errors,
+the paper's thresholded score, and one hand-written piece: the rank of the true class
+(:func:`true_class_ranks`, behind top-k). ``sklearn.metrics.top_k_accuracy_score``
+breaks ties towards the *higher* class index (a reversed stable ``argsort``) while
+``np.argmax`` and every predicted class here take the *lower* one, so with tied scores
+its top-1 would not equal the accuracy of the predictions we report; it also refuses
+``k >= C`` and two-column scores. The tests compare top-k with sklearn on untied scores.
 
 All functions take class scores ``probabilities`` of shape ``(N, C)`` (one row per
 video, normally the softmax output ``p_dyn``) and integer ``labels`` of shape ``(N,)``
@@ -31,7 +41,10 @@ Reference:
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+from sklearn import metrics as sklearn_metrics
 
 #: The paper's threshold on the predicted probability for the "exact match" score.
 PAPER_THRESHOLD = 0.65
@@ -162,13 +175,10 @@ def per_class_recall(labels, predictions, num_classes: int) -> np.ndarray:
     Returns:
         ``(C,)`` float64 array.
     """
-    num_classes = _check_num_classes(num_classes)
-    labels = _check_labels(labels, None, num_classes)
-    predictions = _check_labels(predictions, labels.shape[0], num_classes, name="predictions")
-    support = np.bincount(labels, minlength=num_classes)
-    correct = np.bincount(labels[labels == predictions], minlength=num_classes)
+    counts = confusion_counts(labels, predictions, num_classes)
+    support = counts.sum(axis=1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(support > 0, correct / np.maximum(support, 1), np.nan)
+        return np.where(support > 0, np.diagonal(counts) / np.maximum(support, 1), np.nan)
 
 
 def mean_class_accuracy(probabilities, labels) -> float:
@@ -188,8 +198,9 @@ def mean_class_accuracy(probabilities, labels) -> float:
     """
     probabilities = _check_probabilities(probabilities)
     labels = _check_labels(labels, probabilities.shape[0], probabilities.shape[1])
-    recall = per_class_recall(labels, np.argmax(probabilities, axis=1), probabilities.shape[1])
-    return float(np.nanmean(recall))
+    with warnings.catch_warnings():  # "y_pred contains classes not in y_true": those are left out, as documented
+        warnings.simplefilter("ignore", UserWarning)
+        return float(sklearn_metrics.balanced_accuracy_score(labels, np.argmax(probabilities, axis=1)))
 
 
 def thresholded_accuracy(probabilities, labels, threshold: float = PAPER_THRESHOLD) -> float:
@@ -246,8 +257,9 @@ def confusion_counts(labels, predictions, num_classes: int) -> np.ndarray:
     num_classes = _check_num_classes(num_classes)
     labels = _check_labels(labels, None, num_classes)
     predictions = _check_labels(predictions, labels.shape[0], num_classes, name="predictions")
-    flat = np.bincount(labels * num_classes + predictions, minlength=num_classes * num_classes)
-    return flat.reshape(num_classes, num_classes)
+    if labels.size == 0:
+        return np.zeros((num_classes, num_classes), np.int64)
+    return sklearn_metrics.confusion_matrix(labels, predictions, labels=np.arange(num_classes)).astype(np.int64)
 
 
 def normalize_confusion(counts) -> np.ndarray:
@@ -338,6 +350,32 @@ def per_class_table(labels, predictions, num_classes: int, class_names=None) -> 
         }
         for index in range(num_classes)
     ]
+
+
+def classification_report(labels, predictions, num_classes: int, class_names=None) -> dict:
+    """Precision, recall, F1 and support per class, and their averages (scikit-learn's report).
+
+    Args:
+        labels: true classes, shape ``(N,)``.
+        predictions: predicted classes, shape ``(N,)``.
+        num_classes: number of classes ``C``; every class gets a row, absent ones with
+            support 0 and scores 0.
+        class_names: optional ``C`` names used as the row keys (default: the index).
+
+    Returns:
+        ``sklearn.metrics.classification_report(..., output_dict=True)``: one entry per
+        class name with ``precision``, ``recall``, ``f1-score``, ``support``, then
+        ``accuracy``, ``macro avg`` and ``weighted avg``.
+    """
+    num_classes = _check_num_classes(num_classes)
+    labels = _check_labels(labels, None, num_classes)
+    predictions = _check_labels(predictions, labels.shape[0], num_classes, name="predictions")
+    names = [str(index) for index in range(num_classes)] if class_names is None else [str(name) for name in class_names]
+    if len(names) != num_classes:
+        raise ValueError(f"`class_names` must have {num_classes} entries. Received: {len(names)} names")
+    return sklearn_metrics.classification_report(
+        labels, predictions, labels=np.arange(num_classes), target_names=names, output_dict=True, zero_division=0
+    )
 
 
 def classification_metrics(probabilities, labels, threshold: float = PAPER_THRESHOLD) -> dict:

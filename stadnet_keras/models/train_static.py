@@ -365,9 +365,11 @@ def _dataset_class():
 
 def confusion_matrix(true_labels, predicted_labels, num_classes):
     """``(num_classes, num_classes)`` int64 counts, rows = true class, columns = predicted."""
-    counts = np.zeros((num_classes, num_classes), "int64")
-    np.add.at(counts, (np.asarray(true_labels, "int64"), np.asarray(predicted_labels, "int64")), 1)
-    return counts
+    from sklearn.metrics import confusion_matrix as sklearn_confusion_matrix
+
+    return sklearn_confusion_matrix(
+        np.asarray(true_labels, "int64"), np.asarray(predicted_labels, "int64"), labels=np.arange(num_classes)
+    ).astype("int64")
 
 
 def normalise_confusion(counts):

@@ -119,7 +119,7 @@ def evaluated(fake_run, tmp_path_factory):
 def test_files_written(evaluated):
     report, out = evaluated
     for name in ("metrics.json", "per_class.csv", "confusion.png", "confusion.csv", "training_curves.png", "results.md",
-                 "predictions.csv", "confusion_counts.csv"):
+                 "predictions.csv", "confusion_counts.csv", "classification_report.json"):
         assert (out / name).is_file(), name
         assert (out / name).stat().st_size > 0
     assert (out / "confusion.png").read_bytes()[:4] == b"\x89PNG"
@@ -147,6 +147,10 @@ def test_metrics_equal_direct_model_predict(fake_run, evaluated):
     assert [int(row["support"]) for row in per_class] == list(np.bincount(labels, minlength=NUM_CLASSES))
     assert [int(row["correct"]) for row in per_class] == [int(counts[c, c]) for c in range(NUM_CLASSES)]
     assert [row["name"] for row in per_class] == CLASS_NAMES
+    classification = json.loads((out / "classification_report.json").read_text())
+    recall = [classification[name]["recall"] for name in CLASS_NAMES]
+    support = np.bincount(labels, minlength=NUM_CLASSES)
+    np.testing.assert_allclose(recall, [counts[c, c] / max(support[c], 1) for c in range(NUM_CLASSES)])
     # valid column of the table: top-1 on the valid rows
     valid_probabilities, valid_labels = _direct_predictions(model, embeddings, "valid")
     assert report["top1_by_split"]["valid"] == pytest.approx(np.mean(np.argmax(valid_probabilities, 1) == valid_labels))

@@ -150,7 +150,7 @@ def test_history_missing_validation_and_bad_rows(tmp_path):
     figure = figures.plot_training_curves(path)
     labels = [line.get_label() for line in figure.axes[0].lines]
     assert labels == ["train loss"]  # no validation line without values
-    assert [l for l in figure.axes[0].lines if l.get_gid() == figures.PHASE_BOUNDARY_GID] == []
+    assert [line for line in figure.axes[0].lines if line.get_gid() == figures.PHASE_BOUNDARY_GID] == []
     path.write_text("epoch,phase,loss\n0,head,abc\n")
     with pytest.raises(ValueError, match="Received"):
         figures.read_history(path)

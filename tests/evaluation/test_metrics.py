@@ -191,3 +191,37 @@ def test_bad_input_raises_value_error_with_received(call):
 
 def test_integer_valued_float_labels_are_accepted():
     assert metrics.top1_accuracy(PROBABILITIES, LABELS.astype(float)) == pytest.approx(0.6)
+
+
+def test_top_k_agrees_with_sklearn_without_ties_and_keeps_argmax_order_with_ties():
+    from sklearn.metrics import top_k_accuracy_score
+
+    generator = np.random.default_rng(3)
+    probabilities = generator.random((200, 7))  # continuous scores: no ties
+    labels = generator.integers(0, 7, 200)
+    for k in (1, 2, 3, 6):
+        assert metrics.top_k_accuracy(probabilities, labels, k=k) == pytest.approx(
+            top_k_accuracy_score(labels, probabilities, k=k, labels=np.arange(7))
+        )
+    # a tie between classes 0 and 1: argmax (and so our prediction) is class 0, and top-1
+    # must agree with it; sklearn ranks class 1 first here, which is why ranks stay ours
+    tied = np.array([[0.4, 0.4, 0.2]])
+    assert metrics.top1_accuracy(tied, [0]) == 1.0
+    assert metrics.top1_accuracy(tied, [1]) == 0.0
+    assert top_k_accuracy_score([1], tied, k=1, labels=[0, 1, 2]) == 1.0
+
+
+def test_classification_report_hand_worked():
+    predictions = metrics.predicted_classes(PROBABILITIES)  # [0, 1, 1, 3, 0], truth [0, 1, 2, 3, 3]
+    report = metrics.classification_report(LABELS, predictions, 5, class_names=list("abcde"))
+    # a: predicted twice, right once -> precision 1/2, recall 1/1, F1 2/3
+    assert report["a"]["precision"] == pytest.approx(0.5)
+    assert report["a"]["recall"] == pytest.approx(1.0)
+    assert report["a"]["f1-score"] == pytest.approx(2 / 3)
+    # c: never predicted -> precision 0 (zero_division=0), recall 0
+    assert report["c"]["precision"] == 0 and report["c"]["support"] == 1
+    # e: a class without samples still gets its row
+    assert report["e"]["support"] == 0
+    assert report["accuracy"] == pytest.approx(3 / 5)
+    with pytest.raises(ValueError, match="class_names"):
+        metrics.classification_report(LABELS, predictions, 4, class_names=["a"])

@@ -337,7 +337,7 @@ def test_filter_pose_and_stream_filter_agree():
     expected_left = filter_keypoints(sequence.hand_left, window=5, max_replacements=3)
     np.testing.assert_array_equal(filtered.hand_left, expected_left)
     stream = PoseStreamFilter(window=5, max_replacements=3)
-    outputs = [stream.push(b, l, r) for b, l, r in zip(sequence.body, sequence.hand_left, sequence.hand_right)]
+    outputs = [stream.push(body, left, right) for body, left, right in zip(sequence.body, sequence.hand_left, sequence.hand_right)]
     outputs = [o for o in outputs if o is not None] + stream.flush()
     assert len(outputs) == frames
     for name, part in zip(("body", "hand_left", "hand_right"), range(3)):
