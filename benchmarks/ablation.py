@@ -35,7 +35,7 @@ def _top1(metrics: dict) -> float:
 
 def run(demo="demo_output", seeds=(7,), out=None) -> dict:
     from stadnet_keras.cli import main
-    from stadnet_keras.notebook_utils import zero_stream_copy
+    from stadnet_keras.data.embed import zero_stream_copy
 
     demo = Path(demo)
     fused_run = demo / "train"

@@ -5,7 +5,7 @@ Measures, as median milliseconds over repeats:
 - ``frame_ms``: both hands of one frame (geometry, the affine matrices, two
   ``cv2.warpAffine`` to ``S x S``), for 320 x 240 (IsoGD) and 1920 x 1080 frames;
 - ``video_ms``: both hands of a 40-frame video held in memory (``crop_hands`` twice);
-- ``video_features_ms``: :func:`~stadnet_keras.hands.video_features` on the 40 frames
+- ``video_features_ms``: :func:`~stadnet_keras.clip.video_features` on the 40 frames
   (skeleton filter, descriptors, geometry, crops) with a constant-depth stand-in, i.e.
   everything but the depth networks.
 
@@ -28,7 +28,8 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 if str(PROJECT_ROOT) not in sys.path:
     sys.path.insert(0, str(PROJECT_ROOT))
 
-from stadnet_keras.hands import box_sides, crop_hands, forearm_angles, hand_centres, video_features  # noqa: E402
+from stadnet_keras.clip import video_features  # noqa: E402
+from stadnet_keras.hands import box_sides, crop_hands, forearm_angles, hand_centres  # noqa: E402
 from stadnet_keras.pose.keypoints import L_ELBOW, L_SHOULDER, L_WRIST, NECK, NOSE, R_ELBOW, R_SHOULDER, R_WRIST, PoseSequence  # noqa: E402
 
 FRAMES = 40

@@ -3,7 +3,7 @@
 On the 40 IsoGD clips of ``../shared/data/isogd_sample/train/001/`` (320 x 240, ~10 fps,
 seated people), the pose comes from the MediaPipe Holistic backend and the hand depths
 from the shipped depth estimators (``weights/depth``). Our boxes come from
-:func:`stadnet_keras.hands.video_features`, exactly as data preparation makes them.
+:func:`stadnet_keras.clip.video_features`, exactly as data preparation makes them.
 
 The reference is ``isogd_sample/hand_boxes/train/001/Label_M_x.txt``: one line per
 frame with a detection, ``<frame 0-based> x1 y1 x2 y2 x1 y1 x2 y2`` (two boxes, 320 x 240
@@ -44,7 +44,8 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 if str(PROJECT_ROOT) not in sys.path:
     sys.path.insert(0, str(PROJECT_ROOT))
 
-from stadnet_keras.hands import points_in_boxes, video_features  # noqa: E402
+from stadnet_keras.clip import video_features  # noqa: E402
+from stadnet_keras.hands import points_in_boxes  # noqa: E402
 from stadnet_keras.pose.keypoints import PoseSequence  # noqa: E402
 
 SHARED_DATA = PROJECT_ROOT.parent / "shared" / "data"
@@ -118,7 +119,7 @@ def compare_clip(
     """One record per detected box: matched hand, inside flag, distances.
 
     Args:
-        features: :class:`~stadnet_keras.hands.VideoFeatures` of the clip.
+        features: :class:`~stadnet_keras.clip.VideoFeatures` of the clip.
         detections: from :func:`read_detector_boxes`.
         hand_keypoints_seen: ``(T, 2)`` bool, MediaPipe saw the hand (left, right) in the
             filtered sequence (else our centre is the forearm extrapolation).

@@ -26,14 +26,8 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 if str(PROJECT_ROOT) not in sys.path:
     sys.path.insert(0, str(PROJECT_ROOT))
 
-from stadnet_keras.pose.keypoints import (  # noqa: E402
-    L_SHOULDER,
-    R_SHOULDER,
-    UPPER_BODY,
-    UPPER_BODY_NAMES,
-    PoseSequence,
-    read_openpose_dir,
-)
+from stadnet_keras.pose.keypoints import L_SHOULDER, R_SHOULDER, UPPER_BODY, UPPER_BODY_NAMES, PoseSequence  # noqa: E402
+from stadnet_keras.pose.openpose import read_openpose_dir  # noqa: E402
 
 DEFAULT_DATA = PROJECT_ROOT.parent / "shared" / "data" / "openpose_dgs"
 CLIPS = ("gebaerden", "linguistik")

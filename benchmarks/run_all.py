@@ -209,7 +209,7 @@ def _now() -> str:
 
 def atomic_write_text(path, text: str) -> Path:
     """Write ``text`` to ``path`` atomically (the package's writer); returns the path."""
-    from stadnet_keras.pose.keypoints import atomic_write_text as write
+    from stadnet_keras.io import atomic_write_text as write
 
     write(path, text)
     return Path(path)

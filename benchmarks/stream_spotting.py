@@ -1,9 +1,9 @@
 """Benchmark of live recognition: gesture spotting, matched-segment accuracy, latency.
 
-A synthetic stream (:func:`stadnet_keras.data.stream.make_synthetic_stream`: ``--clips``
+A synthetic stream (:func:`stadnet_keras.data.synthetic_stream.make_synthetic_stream`: ``--clips``
 synthetic gestures of the run's classes with still rest periods between them, one
 subject and background, the keypoint noise of the synthetic generator) is pushed frame
-by frame through :class:`stadnet_keras.streaming.StreamRecognizer` built from a training
+by frame through :class:`stadnet_keras.inference.live.StreamRecognizer` built from a training
 run (``--run``), with the OpenPose-format keypoints of the stream (no pose backend, so the
 timing is the recogniser's own). Reported:
 
@@ -38,7 +38,7 @@ PROJECT_ROOT = Path(__file__).resolve().parents[1]
 if str(PROJECT_ROOT) not in sys.path:
     sys.path.insert(0, str(PROJECT_ROOT))
 
-from stadnet_keras.data.stream import make_synthetic_stream  # noqa: E402
+from stadnet_keras.data.synthetic_stream import make_synthetic_stream  # noqa: E402
 from stadnet_keras.data.synthetic import SHAPES, TRAJECTORIES  # noqa: E402
 from stadnet_keras.spotting import Segment, SpottingConfig, match_segments, segment_scores  # noqa: E402
 
@@ -84,7 +84,7 @@ def run(run_dir, clips: int = 16, seed: int = 100, depth_weights=None, rest_fram
     """
     from stadnet_keras.depth.estimators import load_depth_estimators
     from stadnet_keras.inference import full_model_from_run, load_run
-    from stadnet_keras.streaming import StreamRecognizer
+    from stadnet_keras.inference.live import StreamRecognizer
 
     run_dir = Path(run_dir)
     artifacts = load_run(run_dir)

@@ -51,7 +51,7 @@ from pathlib import Path
 import numpy as np
 from IPython.display import Markdown, display
 
-from stadnet_keras import notebook_utils as nbu
+import notebook_utils as nbu
 """
 
 CLASSIFICATION_CHECK = """
@@ -72,7 +72,7 @@ if len(class_names) <= 5:
 """
 
 CONFUSION_AND_CURVES = """
-from stadnet_keras.evaluation import figures, metrics as metrics_lib
+from stadnet_keras import figures, metrics as metrics_lib
 
 counts = metrics_lib.confusion_counts(predictions["labels"][labelled], predictions["predicted"][labelled], len(class_names))
 confusion = metrics_lib.normalize_confusion(counts)
@@ -429,7 +429,7 @@ else:
 """),
     code("""
 if source == "gesture_photos" and not (static_dir / "metrics.json").is_file():
-    from stadnet_keras.models.train_static import train_static_detector
+    from stadnet_keras.training.static import train_static_detector
 
     train_static_detector(photos, static_dir, input_size=INPUT_SIZE, weights=None, epochs=EPOCHS, batch_size=8,
                           validation_split=0.25, seed=0, run_eagerly=True, verbose=0)
@@ -467,7 +467,7 @@ per_class_md = nbu.markdown_table(
 display(Markdown(per_class_md))
 """),
     code("""
-from stadnet_keras.evaluation import figures
+from stadnet_keras import figures
 
 normalised = np.asarray(static["confusion_normalised"], np.float64)
 figure = figures.plot_confusion_matrix(
@@ -613,7 +613,7 @@ display(Markdown(fresh_md))
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from stadnet_keras.evaluation.figures import save_figure
+from stadnet_keras.figures import save_figure
 
 BIN_EDGES = np.arange(0.5, 5.01, 0.5)
 figure = Figure(figsize=(13, 4.2), layout="constrained")
@@ -810,9 +810,9 @@ print(f"chance level: {nbu.percent(chance)} % ({num_classes} classes)"
     code("""
 streaming = None
 if STREAM and grid:
-    from stadnet_keras.data.stream import make_synthetic_stream
+    from stadnet_keras.data.synthetic_stream import make_synthetic_stream
     from stadnet_keras.spotting import Segment, match_segments, segment_scores
-    from stadnet_keras.streaming import StreamRecognizer
+    from stadnet_keras.inference.live import StreamRecognizer
 
     stream = make_synthetic_stream(clips=STREAM_CLIPS, seed=STREAM_SEED, rest_frames=(12, 16), min_frames=12,
                                    max_frames=20, trajectories=grid["trajectories"], shapes=grid["shapes"],
@@ -843,7 +843,7 @@ if STREAM and grid:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from stadnet_keras.evaluation.figures import save_figure
+    from stadnet_keras.figures import save_figure
 
     figure = Figure(figsize=(12, 3.8), layout="constrained")
     FigureCanvasAgg(figure)

@@ -12,36 +12,29 @@ The public names below are imported lazily, so ``import stadnet_keras`` does not
 TensorFlow until a model is asked for.
 """
 
-import importlib
+from stadnet_keras.exports import lazy_exports
 
 __version__ = "0.1.0"
 
 _PUBLIC = {
     "PoseSequence": "stadnet_keras.pose.keypoints",
-    "read_openpose_dir": "stadnet_keras.pose.keypoints",
-    "write_openpose_dir": "stadnet_keras.pose.keypoints",
+    "read_openpose_dir": "stadnet_keras.pose.openpose",
+    "write_openpose_dir": "stadnet_keras.pose.openpose",
     "filter_pose": "stadnet_keras.pose.filter",
     "SkeletonFilter": "stadnet_keras.pose.filter",
     "body_pose_vector": "stadnet_keras.pose.descriptors",
     "hand_pose_vector": "stadnet_keras.pose.descriptors",
     "dynamic_features": "stadnet_keras.pose.descriptors",
     "load_depth_estimators": "stadnet_keras.depth.estimators",
-    "video_features": "stadnet_keras.hands",
+    "video_features": "stadnet_keras.clip",
     "build_static_detector": "stadnet_keras.models.static_detector",
     "build_stadnet": "stadnet_keras.models.stadnet",
     "build_stadnet_head": "stadnet_keras.models.stadnet",
+    "StaDNet": "stadnet_keras.models.stadnet",
+    "StaDNetHead": "stadnet_keras.models.stadnet",
     "Recognizer": "stadnet_keras.inference",
     "StreamRecognizer": "stadnet_keras.inference",
 }
 
-__all__ = sorted(_PUBLIC) + ["__version__"]
-
-
-def __getattr__(name):
-    if name in _PUBLIC:
-        return getattr(importlib.import_module(_PUBLIC[name]), name)
-    raise AttributeError(f"module 'stadnet_keras' has no attribute {name!r}")
-
-
-def __dir__():
-    return __all__
+__getattr__, __dir__, _names = lazy_exports(__name__, _PUBLIC)
+__all__ = _names + ["__version__"]

@@ -13,8 +13,6 @@ Frames are ``uint8`` RGB. No Keras / TensorFlow import in this module.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -22,7 +20,7 @@ import numpy as np
 
 from stadnet_keras.hands import box_corners
 from stadnet_keras.pose.keypoints import ANATOMICAL_EDGES, UPPER_BODY, PoseSequence
-from stadnet_keras.files import publish
+from stadnet_keras.io import atomic_write_bytes
 
 #: Bones of the 21-point hand (OpenPose / MediaPipe order): wrist to each finger tip.
 HAND_EDGES = tuple(
@@ -101,7 +99,7 @@ def render_overlay(
             ``None`` to draw no skeleton. Frames past its end get no skeleton.
         boxes: ``(T, 2, 4)`` hand boxes in the frames' pixels, ``[:, 0]`` left and
             ``[:, 1]`` right, each ``(centre_x, centre_y, side, angle_degrees)`` as in
-            :class:`stadnet_keras.hands.VideoFeatures`; a side ``<= 0`` is not drawn.
+            :class:`stadnet_keras.clip.VideoFeatures`; a side ``<= 0`` is not drawn.
         labels: optional ``{"left": ..., "right": ..., "dynamic": ...}``; each value a
             string for every frame or a sequence of one string (or ``None``) per frame.
             Hand labels are written next to their box, the dynamic label at the bottom.
@@ -187,16 +185,7 @@ def save_png(path, frame) -> Path:
     ok, encoded = cv2.imencode(".png", cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
     if not ok:
         raise ValueError(f"{path}: OpenCV could not encode the frame as PNG. Received: {frame.shape} {frame.dtype}")
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            stream.write(encoded.tobytes())
-        publish(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-    return path
+    return atomic_write_bytes(path, encoded.tobytes())
 
 
 def contact_sheet(

@@ -40,12 +40,12 @@ class SpottingConfig:
         smoothing: EMA factor in ``(0, 1]`` (1 = no smoothing).
 
     Defaults (frame counts are for 10 fps, the rate of IsoGD and of the synthetic set;
-    :func:`stadnet_keras.streaming.scale_spotting` converts them to another frame rate)
+    :func:`stadnet_keras.inference.live.scale_spotting` converts them to another frame rate)
     were measured on the energy of the filtered, scale-normalised skeleton:
 
     - real IsoGD clips through MediaPipe (6 clips of ``isogd_sample``): a still person
       gives 3-15 px/s, arm motion 100-300 px/s, pauses inside a gesture 10-50 px/s;
-    - the synthetic stream (:func:`stadnet_keras.data.stream.make_synthetic_stream`,
+    - the synthetic stream (:func:`stadnet_keras.data.synthetic_stream.make_synthetic_stream`,
       keypoint noise of the synthetic generator): rest 17-35 px/s (median ~30, the 1.2 px
       keypoint noise), gestures 50-300 px/s (5th percentile ~50, median ~130).
 

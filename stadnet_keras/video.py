@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
-from stadnet_keras.files import publish
+from stadnet_keras.io import publish
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from stadnet_keras import hands
+from stadnet_keras import clip
 from stadnet_keras.hands import (
     FOCAL_LENGTH,
     HAND_EXTENT,
@@ -354,7 +354,7 @@ def _frames(count: int, height: int = 240) -> np.ndarray:
 
 def test_video_features_shapes_dtypes_and_geometry():
     frames, sequence, depth = _frames(6), _person(6), ConstantDepth()
-    features = hands.video_features(frames, sequence, depth, size=96)
+    features = clip.video_features(frames, sequence, depth, size=96)
     assert features.x_dyn.shape == (6, 129) and features.x_dyn.dtype == np.float32
     assert np.all(np.isfinite(features.x_dyn))
     for crops in (features.left, features.right):
@@ -380,7 +380,7 @@ def test_video_features_shapes_dtypes_and_geometry():
 
 
 def test_video_features_absent_hand_is_zero():
-    features = hands.video_features(_frames(5), _person(5, left_arm=False), ConstantDepth(), size=80)
+    features = clip.video_features(_frames(5), _person(5, left_arm=False), ConstantDepth(), size=80)
     assert features.hand_present[:, 0].tolist() == [0] * 5
     assert features.hand_present[:, 1].tolist() == [1] * 5
     assert np.all(features.left == 0) and np.all(features.boxes[:, 0] == 0)
@@ -390,7 +390,7 @@ def test_video_features_absent_hand_is_zero():
 def test_video_features_reference_frame_scaling_through_pipeline():
     crops = {}
     for height in (240, 1080):
-        features = hands.video_features(_frames(4, height), _person(4, height), ConstantDepth(), size=128)
+        features = clip.video_features(_frames(4, height), _person(4, height), ConstantDepth(), size=128)
         crops[height] = features
     np.testing.assert_allclose(crops[240].boxes[..., :3] * 4.5, crops[1080].boxes[..., :3], rtol=1e-4, atol=1e-3)
     np.testing.assert_allclose(crops[240].x_dyn, crops[1080].x_dyn, rtol=1e-3, atol=1e-3)
@@ -404,15 +404,15 @@ def test_video_features_uses_min_frames_and_streams(tmp_path):
 
     path = write_video(tmp_path / "clip.avi", _frames(6), fps=10.0)
     decoded, _ = read_video(path)
-    longer = hands.video_features(path, _person(8), ConstantDepth(), size=80)
+    longer = clip.video_features(path, _person(8), ConstantDepth(), size=80)
     assert (longer.num_frames, longer.sequence_frames, longer.video_frames) == (6, 8, 6)
     assert longer.left.shape[0] == longer.x_dyn.shape[0] == len(longer.sequence) == 6
-    from_arrays = hands.video_features(decoded, _person(8), ConstantDepth(), size=80)
+    from_arrays = clip.video_features(decoded, _person(8), ConstantDepth(), size=80)
     np.testing.assert_array_equal(longer.right, from_arrays.right)
     np.testing.assert_array_equal(longer.x_dyn, from_arrays.x_dyn)
-    shorter = hands.video_features(path, _person(4), ConstantDepth(), size=80)
+    shorter = clip.video_features(path, _person(4), ConstantDepth(), size=80)
     assert (shorter.num_frames, shorter.sequence_frames, shorter.video_frames) == (4, 4, 6)
-    short_arrays = hands.video_features(decoded[:4], _person(4), ConstantDepth(), size=80)
+    short_arrays = clip.video_features(decoded[:4], _person(4), ConstantDepth(), size=80)
     np.testing.assert_array_equal(shorter.right, short_arrays.right)
 
 
@@ -425,19 +425,19 @@ def test_video_features_stops_reading_frames_when_pose_ends():
             pulled.append(1)
             yield frame
 
-    features = hands.video_features(endless(), _person(5), ConstantDepth(), size=80)
+    features = clip.video_features(endless(), _person(5), ConstantDepth(), size=80)
     assert features.num_frames == 5 and len(pulled) == 5
 
 
 def test_video_features_rejects_bad_inputs():
     with pytest.raises(ValueError, match="Received"):
-        hands.video_features(_frames(3, 480), _person(3, 240), ConstantDepth(), size=80)
+        clip.video_features(_frames(3, 480), _person(3, 240), ConstantDepth(), size=80)
 
     class WrongDepth:
         def predict(self, body_ref):
             return {"neck": np.ones(2), "left": np.ones(2), "right": np.ones(2)}
 
     with pytest.raises(ValueError, match="one value per frame"):
-        hands.video_features(_frames(3), _person(3), WrongDepth(), size=80)
+        clip.video_features(_frames(3), _person(3), WrongDepth(), size=80)
     with pytest.raises(ValueError, match="size"):
-        hands.video_features(_frames(3), _person(3), ConstantDepth(), size=32)
+        clip.video_features(_frames(3), _person(3), ConstantDepth(), size=32)

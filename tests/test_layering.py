@@ -3,8 +3,9 @@
 Every ``import`` and ``from ... import`` in ``stadnet_keras/`` is parsed (function-level
 imports included, relative imports resolved).  Stages, lowest first:
 
-    files, video, config  ->  pose  ->  depth, hands, spotting, render  ->  data  ->  models
-    ->  training  ->  evaluation, inference, streaming  ->  commands, cli, notebook_utils
+    io, video, config, metrics, figures  ->  pose  ->  depth, hands, spotting, render
+    ->  clip  ->  data  ->  models  ->  training  ->  evaluation, inference
+    ->  commands, cli, pipeline
 
 A module may import its own stage, a lower stage, or the package root (its
 ``__version__``); importing a higher stage fails this test.  ``pose/`` and ``hands.py``
@@ -21,14 +22,15 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "stadnet_keras"
 
 STAGES = [
-    {"files", "video", "config"},
+    {"io", "video", "config", "metrics", "figures", "exports"},
     {"pose"},
     {"depth", "hands", "spotting", "render"},
+    {"clip"},
     {"data"},
     {"models"},
     {"training"},
-    {"evaluation", "inference", "streaming"},
-    {"commands", "cli", "notebook_utils", "__main__"},
+    {"evaluation", "inference"},
+    {"commands", "cli", "pipeline", "__main__"},
 ]
 LEVEL = {name: level for level, names in enumerate(STAGES) for name in names}
 NO_KERAS = ("pose", "hands")
@@ -125,3 +127,47 @@ def test_numpy_stages_import_without_tensorflow(module):
     result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-1000:]
     assert result.stdout.split() == ["False", "False"]
+
+
+def import_graph(sources):
+    """``{module: {imported stadnet_keras modules}}``, function-level imports included."""
+    modules = {_module_name(path): path for path in sources}
+    graph = {}
+    for module, path in modules.items():
+        targets = set()
+        for _, imported in imports_of(path):
+            while imported and imported not in modules:  # "a.b.name" -> the module "a.b"
+                imported = imported.rpartition(".")[0]
+            if imported and imported != module and not module.startswith(imported + "."):
+                if not (modules[imported].name == "__init__.py"):
+                    targets.add(imported)
+        graph[module] = targets
+    return graph
+
+
+def cycles(graph):
+    found, state = [], {}
+
+    def visit(node, stack):
+        state[node] = "open"
+        stack.append(node)
+        for target in sorted(graph.get(node, ())):
+            if state.get(target) == "open":
+                found.append(stack[stack.index(target):] + [target])
+            elif target not in state:
+                visit(target, stack)
+        stack.pop()
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [])
+    return found
+
+
+def test_no_import_cycles():
+    assert cycles(import_graph(_sources())) == []
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == [["a", "b", "c", "a"]]

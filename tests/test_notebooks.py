@@ -25,6 +25,7 @@ pytest.importorskip("ipykernel", reason=_EXTRA)
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = PROJECT_ROOT / "notebooks"
+sys.path.insert(0, str(NOTEBOOK_DIR))  # notebook_utils lives next to the notebooks, not in the package
 NOTEBOOKS = ("01_chalearn_isogd", "02_praxis", "03_static_hand_gestures", "04_depth_estimators", "05_stream_ablation")
 KERNEL_NAME = "stadnet-notebook-test"
 PHOTOS = PROJECT_ROOT.parent / "shared" / "data" / "gesture_photos"
@@ -123,7 +124,7 @@ def kernel(tmp_path_factory):
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory):
     """The one tiny pipeline run shared by every notebook."""
-    from stadnet_keras import notebook_utils as nbu
+    import notebook_utils as nbu
 
     smoke = nbu.smoke_pipeline(tmp_path_factory.mktemp("notebooks") / "smoke")
     assert smoke.complete()
@@ -198,7 +199,7 @@ def test_stored_notebooks_match_the_build_script(tmp_path):
 def test_zero_stream_copy(smoke_run, tmp_path):
     import h5py
 
-    from stadnet_keras import notebook_utils as nbu
+    import notebook_utils as nbu
 
     hands = nbu.zero_stream_copy(smoke_run.embeddings, tmp_path / "no_hands.h5", "hands")
     pose = nbu.zero_stream_copy(smoke_run.embeddings, tmp_path / "no_pose.h5", "pose")

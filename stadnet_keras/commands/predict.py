@@ -36,7 +36,7 @@ def run(args) -> int:
         result.pop("static")
     text = json.dumps(result, indent=2)
     if args.output:
-        from stadnet_keras.pose.keypoints import atomic_write_text
+        from stadnet_keras.io import atomic_write_text
 
         atomic_write_text(args.output, text + "\n")
     sys.stdout.write(text + "\n")

@@ -1,7 +1,7 @@
 """``stadnet stream --source VIDEO_OR_CAMERA_INDEX --run RUN_DIR``: live recognition.
 
 Frames are read one at a time with ``cv2.VideoCapture`` (a camera index such as ``0`` or
-a video file), pushed into :class:`stadnet_keras.streaming.StreamRecognizer` and the
+a video file), pushed into :class:`stadnet_keras.inference.live.StreamRecognizer` and the
 results written as soon as they come out:
 
 - per-frame static gestures of each hand and spotted dynamic gestures as JSON lines
@@ -19,7 +19,7 @@ Holistic), e.g. the output of real OpenPose or of ``stadnet extract-pose``.
 
 Spotting frame counts (``--start-frames``, ``--stop-frames``, ``--min-length``,
 ``--max-length``) and the smoothing are given for 10 fps; unless set on the command line
-they are scaled to the source's frame rate (:func:`stadnet_keras.streaming.scale_spotting`).
+they are scaled to the source's frame rate (:func:`stadnet_keras.inference.live.scale_spotting`).
 Energy thresholds are in normalised reference-frame pixels per second and do not depend on
 the frame rate.
 
@@ -135,7 +135,7 @@ def _frames(capture, first, max_frames):
 
 
 def _openpose_keypoints(pose_dir, fps, width, height):
-    from stadnet_keras.pose.keypoints import read_openpose_dir
+    from stadnet_keras.pose.openpose import read_openpose_dir
 
     if not Path(pose_dir).is_dir():
         raise ValueError(f"{pose_dir}: --pose-dir must be a folder of OpenPose JSON files. Received: no such folder")
@@ -174,7 +174,7 @@ def _label(entry):
 
 
 def render_frame(result, fps: float, last_event, width: int, height: int):
-    """One overlay frame of a :class:`~stadnet_keras.streaming.FrameResult` (skeleton, boxes, labels)."""
+    """One overlay frame of a :class:`~stadnet_keras.inference.live.FrameResult` (skeleton, boxes, labels)."""
     import numpy as np
 
     from stadnet_keras.pose.keypoints import PoseSequence
@@ -206,7 +206,7 @@ def spotting_from_args(args, fps: float):
     import dataclasses
 
     from stadnet_keras.spotting import SpottingConfig
-    from stadnet_keras.streaming import scale_spotting
+    from stadnet_keras.inference.live import scale_spotting
 
     scaled = scale_spotting(SpottingConfig(), fps)
     given = {name: getattr(args, name) for name, _, _ in SPOTTING_OPTIONS if getattr(args, name, None) is not None}
@@ -217,7 +217,7 @@ def spotting_from_args(args, fps: float):
 
 
 def run(args) -> int:
-    from stadnet_keras.streaming import StreamRecognizer
+    from stadnet_keras.inference.live import StreamRecognizer
     from stadnet_keras.video import VideoWriter
 
     if args.max_frames is not None and args.max_frames < 1:

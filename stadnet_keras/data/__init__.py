@@ -14,7 +14,7 @@ Modules:
 Names are imported lazily, so ``import stadnet_keras.data`` stays light.
 """
 
-import importlib
+from stadnet_keras.exports import lazy_exports
 
 _PUBLIC = {
     "VideoRecord": "records",
@@ -47,14 +47,4 @@ _PUBLIC = {
     "top_classes_in_file": "readers",
 }
 
-__all__ = sorted(_PUBLIC)
-
-
-def __getattr__(name):
-    if name in _PUBLIC:
-        return getattr(importlib.import_module(f"stadnet_keras.data.{_PUBLIC[name]}"), name)
-    raise AttributeError(f"module 'stadnet_keras.data' has no attribute {name!r}")
-
-
-def __dir__():
-    return __all__
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {name: '.' + module for name, module in _PUBLIC.items()})

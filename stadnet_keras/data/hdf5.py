@@ -47,7 +47,7 @@ import numpy as np
 
 from stadnet_keras.data.records import STATIC_CLASS_NAMES
 from stadnet_keras.data.sequences import SEQUENCE_LENGTH, valid_mask
-from stadnet_keras.files import publish
+from stadnet_keras.io import publish
 
 FORMAT_VERSION = 1
 POSE_DIM = 129

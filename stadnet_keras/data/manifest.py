@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Sequence
 
 from stadnet_keras.data.records import VIDEO_SUFFIXES, VideoRecord, check_unique
-from stadnet_keras.pose.keypoints import atomic_write_text
+from stadnet_keras.io import atomic_write_text
 
 COLUMNS = ("video", "label", "split", "subject", "pose_dir")
 REQUIRED = ("video", "label")

@@ -9,7 +9,7 @@ Per video (paper §6, DESIGN §3-§4):
    MediaPipe Holistic backend on the frames (``pose_missing``, ``pose_invalid``,
    ``pose_too_short`` when the JSON folder has fewer frames than the video; extra JSON
    frames are cut);
-3. ``hands.video_features``: skeleton filter, reference frame, depth estimators,
+3. ``clip.video_features``: skeleton filter, reference frame, depth estimators,
    ``x_dyn`` (129-d) and both oriented ``S × S`` hand crops;
 4. optional per-frame static labels (``--static-labels``: ``<root>/<video without
    suffix>.csv`` with ``frame,left,right``, as ``stadnet synth`` writes);
@@ -52,7 +52,6 @@ import io
 import json
 import os
 import shutil
-import tempfile
 import time
 from collections import Counter
 from pathlib import Path
@@ -61,7 +60,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from stadnet_keras.data.records import VideoRecord, check_unique, split_summary, top_classes
-from stadnet_keras.files import publish
+from stadnet_keras.io import atomic_path, atomic_write_text
 
 FAILURE_REASONS = (
     "video_missing", "video_unreadable", "too_short", "pose_missing", "pose_invalid", "pose_too_short",
@@ -198,7 +197,7 @@ class VideoProcessor:
             self._backend = None
 
     def pose(self, record: VideoRecord, frames: np.ndarray, fps: float):
-        from stadnet_keras.pose.keypoints import list_openpose_frames, read_openpose_dir
+        from stadnet_keras.pose.openpose import list_openpose_frames, read_openpose_dir
 
         folder = record.pose_path(self.config.pose_root)
         height, width = frames.shape[1:3]
@@ -219,7 +218,7 @@ class VideoProcessor:
     def __call__(self, record: VideoRecord) -> dict[str, np.ndarray]:
         """Padded arrays of one video, or :class:`VideoFailure`."""
         from stadnet_keras.data.sequences import pad_or_trim
-        from stadnet_keras.hands import video_features
+        from stadnet_keras.clip import video_features
         from stadnet_keras.video import read_video
 
         config = self.config
@@ -267,21 +266,8 @@ def process_record(processor: VideoProcessor, record: VideoRecord) -> tuple[str,
 
 # --------------------------------------------------------------------------- work folder
 def _atomic_savez(path: Path, arrays: dict) -> None:
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".tmp.npz")
-    os.close(handle)
-    try:
+    with atomic_path(path) as temporary:  # the temporary name ends in .npz too: savez keeps it
         np.savez_compressed(temporary, **arrays)
-        publish(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
-
-
-def _atomic_text(path: Path, text: str) -> None:
-    from stadnet_keras.pose.keypoints import atomic_write_text
-
-    atomic_write_text(path, text)
 
 
 def parts_directory(out) -> Path:
@@ -313,7 +299,7 @@ def open_parts(out, config: PrepareConfig, restart: bool = False) -> Path:
                 f"rerun with --restart to discard them. Received: {json.dumps({k: wanted.get(k) for k in changed})}"
             )
     else:
-        _atomic_text(stored, json.dumps(wanted, indent=2, sort_keys=True))
+        atomic_write_text(stored, json.dumps(wanted, indent=2, sort_keys=True))
     return parts
 
 
@@ -336,7 +322,7 @@ def write_failures(path, failures: Sequence[dict]) -> Path:
     for failure in failures:
         writer.writerow([failure["video"], failure.get("label", ""), failure.get("split", ""), failure["reason"],
                          failure["message"].replace("\n", " ")])
-    _atomic_text(Path(path), buffer.getvalue())
+    atomic_write_text(Path(path), buffer.getvalue())
     return Path(path)
 
 

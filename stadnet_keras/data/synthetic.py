@@ -64,10 +64,9 @@ from typing import Sequence
 import numpy as np
 
 from stadnet_keras.data.records import STATIC_CLASS_NAMES, VideoRecord
-from stadnet_keras.pose.keypoints import (
-    L_ELBOW, L_SHOULDER, L_WRIST, NECK, NOSE, NUM_BODY_JOINTS, NUM_HAND_JOINTS, R_ELBOW, R_SHOULDER, R_WRIST,
-    PoseSequence, atomic_write_text, write_openpose_dir,
-)
+from stadnet_keras.pose.keypoints import L_ELBOW, L_SHOULDER, L_WRIST, NECK, NOSE, NUM_BODY_JOINTS, NUM_HAND_JOINTS, R_ELBOW, R_SHOULDER, R_WRIST, PoseSequence
+from stadnet_keras.io import atomic_write_text
+from stadnet_keras.pose.openpose import write_openpose_dir
 
 TRAJECTORIES = ("circle", "swipe", "raise", "wave", "diagonal")
 SHAPES = ("5", "A", "V", "L", "D", "Y", "W")

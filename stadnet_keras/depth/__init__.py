@@ -11,7 +11,7 @@ Names are imported lazily so that ``import stadnet_keras.depth.synthetic`` does 
 Keras.
 """
 
-import importlib
+from stadnet_keras.exports import lazy_exports
 
 _EXPORTS = {
     "KINECT_V2": "synthetic",
@@ -27,15 +27,4 @@ _EXPORTS = {
     "train_depth_estimators": "train",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        module = importlib.import_module(f"{__name__}.{_EXPORTS[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(list(globals()) + __all__)
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {name: '.' + module for name, module in _EXPORTS.items()})

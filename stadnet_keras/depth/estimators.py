@@ -35,14 +35,13 @@ from __future__ import annotations
 import functools
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import keras
 import numpy as np
 
 from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS
-from stadnet_keras.files import publish
+from stadnet_keras.io import atomic_path, atomic_write_json
 
 #: 8 hidden widths; with 97 inputs the Neck model has ~82 k parameters (~0.35 MB saved).
 DEFAULT_HIDDEN_UNITS = (128, 128, 128, 128, 64, 64, 64, 64)
@@ -200,25 +199,9 @@ def _without_optimizer(model: keras.Model) -> keras.Model:
 
 
 def _atomic_save_model(model: keras.Model, path: Path) -> None:
-    """Save ``model`` (inference only, no optimizer state) to ``path`` via a temporary file."""
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".keras")
-    os.close(handle)
-    try:
+    """Save ``model`` (inference only, no optimizer state) to ``path`` atomically."""
+    with atomic_path(path) as temporary:
         _without_optimizer(model).save(temporary)
-        os.chmod(temporary, 0o644)
-        publish(temporary, path)
-    finally:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-
-
-def _atomic_write_json(path: Path, document: dict) -> None:
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".json")
-    with os.fdopen(handle, "w") as stream:
-        json.dump(document, stream, indent=2, sort_keys=True)
-        stream.write("\n")
-    os.chmod(temporary, 0o644)
-    publish(temporary, path)
 
 
 class DepthEstimators:
@@ -352,7 +335,7 @@ class DepthEstimators:
         for key, filename in MODEL_FILES.items():
             _atomic_save_model(self.models[key], directory / filename)
         config = dict(self.get_config(), files=MODEL_FILES, version=_version())
-        _atomic_write_json(directory / CONFIG_FILE, config)
+        atomic_write_json(directory / CONFIG_FILE, config, sort_keys=True)
         return directory
 
     @classmethod

@@ -311,9 +311,11 @@ def train_depth_estimators(
     """
     from stadnet_keras.depth.estimators import (
         CONFIG_FILE, DEFAULT_HIDDEN_UNITS, MODEL_FILES, DepthEstimators, _atomic_save_model,
-        _atomic_write_json, _version,
+        _version,
     )
     import keras
+
+    from stadnet_keras.io import atomic_write_json
 
     if (pairs is None) == (synthetic is None):
         raise ValueError(
@@ -407,7 +409,7 @@ def train_depth_estimators(
         models[estimator] = model
         document["estimators"][estimator] = result
         document["elapsed_seconds"] = round(time.monotonic() - started, 1)
-        _atomic_write_json(metrics_path, document)
+        atomic_write_json(metrics_path, document, sort_keys=True)
         if verbose:
             print(f"train-depth: {estimator}: held-out RMSE {result['rmse_cm']:.1f} cm "
                   f"(constant-mean predictor {result['constant_mean_rmse_cm']:.1f} cm), "
@@ -415,9 +417,9 @@ def train_depth_estimators(
     bundle = DepthEstimators(models["neck"], models["left"], models["right"], layout=layout,
                              default_depth=default_depth)
     config = dict(bundle.get_config(), files=MODEL_FILES, version=_version(), trained_by=document["command"])
-    _atomic_write_json(out_dir / CONFIG_FILE, config)
+    atomic_write_json(out_dir / CONFIG_FILE, config, sort_keys=True)
     document["elapsed_seconds"] = round(time.monotonic() - started, 1)
-    _atomic_write_json(metrics_path, document)
+    atomic_write_json(metrics_path, document, sort_keys=True)
     return document
 
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import argparse
 
-from stadnet_keras.evaluation.metrics import PAPER_THRESHOLD
+from stadnet_keras.metrics import PAPER_THRESHOLD
 from stadnet_keras.evaluation.tables import DATASETS, format_percent
 
 

@@ -25,8 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from stadnet_keras.evaluation import figures, metrics as metrics_lib, tables, timing as timing_lib
-from stadnet_keras.evaluation._files import atomic_write_text
+from stadnet_keras import figures, metrics as metrics_lib
+from stadnet_keras.evaluation import tables, timing as timing_lib
+from stadnet_keras.io import atomic_write_text
 
 #: Model files tried in order inside a run directory.
 MODEL_CANDIDATES = ("head.keras", "checkpoints/best.keras", "checkpoints/last.keras")
@@ -363,7 +364,7 @@ def _number(value, digits=6) -> str:
 
 
 def per_class_csv(rows: list[dict]) -> str:
-    """CSV text of :func:`~stadnet_keras.evaluation.metrics.per_class_table` rows."""
+    """CSV text of :func:`~stadnet_keras.metrics.per_class_table` rows."""
     header = (
         "class", "name", "support", "correct", "accuracy",
         "most_confused", "most_confused_name", "most_confused_count", "most_confused_fraction",
@@ -377,16 +378,6 @@ def per_class_csv(rows: list[dict]) -> str:
         for row in rows
     ]
     return _csv_text(header, body)
-
-
-def matrix_csv(matrix, class_names, digits=None) -> str:
-    """CSV with a header of predicted class names and one row per true class."""
-    names = list(class_names)
-    rows = [
-        [names[row]] + [(f"{value:.{digits}f}" if digits is not None else str(int(value))) for value in matrix[row]]
-        for row in range(matrix.shape[0])
-    ]
-    return _csv_text(["true\\predicted"] + names, rows)
 
 
 def predictions_csv(videos, labels, probabilities, class_names) -> str:
@@ -554,8 +545,8 @@ def evaluate_run(
     write_text("per_class.csv", per_class_csv(per_class))
     report = metrics_lib.classification_report(labels[labelled], predictions, num_classes, class_names)
     write_text("classification_report.json", json.dumps(report, indent=2) + "\n")
-    write_text("confusion.csv", matrix_csv(normalised, class_names, digits=6))
-    write_text("confusion_counts.csv", matrix_csv(counts, class_names))
+    write_text("confusion.csv", metrics_lib.confusion_csv(normalised, class_names, digits=6))
+    write_text("confusion_counts.csv", metrics_lib.confusion_csv(counts, class_names))
     write_text("predictions.csv", predictions_csv(videos, labels, probabilities, class_names))
     figures.plot_confusion_matrix(
         normalised, class_names=class_names, path=out / "confusion.png",

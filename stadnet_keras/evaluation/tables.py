@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from typing import Iterable, NamedTuple
 
-from stadnet_keras.evaluation._files import atomic_write_text
+from stadnet_keras.io import atomic_write_text
 from stadnet_keras.evaluation.timing import PAPER_DEVICE, PAPER_TIMING_MS
 
 DATASETS = ("chalearn", "praxis", "custom")
@@ -186,7 +186,7 @@ def results_markdown(
 
     Args:
         metrics: scalar metrics of the evaluated split (``metrics.json`` content;
-            keys of :func:`~stadnet_keras.evaluation.metrics.classification_metrics`
+            keys of :func:`~stadnet_keras.metrics.classification_metrics`
             plus ``split``).
         dataset: ``"chalearn"`` (Table 1), ``"praxis"`` (Table 2) or ``"custom"``.
         split_scheme: how the data were split, named in this run's row.

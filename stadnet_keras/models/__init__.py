@@ -1,8 +1,10 @@
 """Keras models of StaDNet (paper §7; DESIGN §5).
 
 - :func:`build_static_detector` — the static hand gesture detector ``g_sta``.
-- :func:`build_stadnet` — the full model (hand crops + pose → dynamic and static gestures).
-- :func:`build_stadnet_head` — the same dynamic part on precomputed embeddings.
+- :class:`StaDNet` (:func:`build_stadnet`) — the full model (hand crops + pose → dynamic
+  and static gestures); :meth:`StaDNet.from_head` builds it from a trained head.
+- :class:`StaDNetHead` (:func:`build_stadnet_head`) — the same dynamic part on
+  precomputed embeddings.
 - :func:`load_weights_by_name`, :func:`replace_classifier` — weight transfer.
 
 Importing this package registers the custom layers (package ``"stadnet_keras"``), which
@@ -14,6 +16,8 @@ from stadnet_keras.models.stadnet import (
     FrameMask,
     FramePresence,
     PoseNormalization,
+    StaDNet,
+    StaDNetHead,
     build_stadnet,
     build_stadnet_head,
     load_weights_by_name,
@@ -32,6 +36,8 @@ __all__ = [
     "FrameMask",
     "FramePresence",
     "PoseNormalization",
+    "StaDNet",
+    "StaDNetHead",
     "StaticDetector",
     "build_stadnet",
     "build_stadnet_head",

@@ -241,24 +241,73 @@ def _dynamic_branch(
     return keras.layers.Dense(num_classes, activation="softmax", name="dynamic_gesture")(hidden)
 
 
-def build_stadnet_head(
-    num_classes,
-    sequence_length=40,
-    embedding_dim=1024,
-    pose_dim=129,
-    pose_units=256,
-    fusion_units=1024,
-    rnn_units=(1024, 1024, 1024),
-    cell="lstm",
-    dynamic_units=512,
-    fusion_dropout=0.85,
-    dropout=0.5,
-    use_mask=False,
-    pose_mean=None,
-    pose_std=None,
-    name="stadnet_head",
-):
-    """Builds the StaDNet head: the dynamic part on precomputed hand embeddings.
+#: constructor arguments shared by :class:`StaDNetHead` and :class:`StaDNet` (same layers)
+DYNAMIC_ARGUMENTS = (
+    "num_classes", "sequence_length", "pose_dim", "pose_units", "fusion_units", "rnn_units", "cell",
+    "dynamic_units", "fusion_dropout", "dropout", "use_mask", "pose_mean", "pose_std",
+)
+
+
+def _statistics(values):
+    return None if values is None else [float(value) for value in np.asarray(values, "float32").reshape(-1)]
+
+
+class _DynamicModel(keras.Model):
+    """What the head and the full model share: argument checks, config, classifier swap."""
+
+    def _store_dynamic_arguments(self, arguments: dict) -> None:
+        self.num_classes = int(arguments["num_classes"])
+        self.sequence_length = None if arguments["sequence_length"] is None else int(arguments["sequence_length"])
+        self.pose_dim = int(arguments["pose_dim"])
+        self.pose_units = int(arguments["pose_units"])
+        self.fusion_units = int(arguments["fusion_units"])
+        self.rnn_units = tuple(arguments["rnn_units"])
+        self.cell = arguments["cell"]
+        self.dynamic_units = int(arguments["dynamic_units"])
+        self.fusion_dropout = float(arguments["fusion_dropout"])
+        self.dropout = float(arguments["dropout"])
+        self.use_mask = bool(arguments["use_mask"])
+        self.pose_mean = _statistics(arguments["pose_mean"])
+        self.pose_std = _statistics(arguments["pose_std"])
+
+    def dynamic_config(self) -> dict:
+        """The constructor arguments of the dynamic part (``DYNAMIC_ARGUMENTS``)."""
+        return {
+            "num_classes": self.num_classes, "sequence_length": self.sequence_length, "pose_dim": self.pose_dim,
+            "pose_units": self.pose_units, "fusion_units": self.fusion_units, "rnn_units": list(self.rnn_units),
+            "cell": self.cell, "dynamic_units": self.dynamic_units, "fusion_dropout": self.fusion_dropout,
+            "dropout": self.dropout, "use_mask": self.use_mask, "pose_mean": self.pose_mean, "pose_std": self.pose_std,
+        }
+
+    @classmethod
+    def from_config(cls, config):
+        return cls(**config)
+
+
+def _dynamic_layers(inputs, mask, arguments, rnn_units):
+    left_embedding, right_embedding, pose = inputs
+    return _dynamic_branch(
+        left_embedding, right_embedding, pose, mask,
+        num_classes=int(arguments["num_classes"]),
+        pose_mean=arguments["pose_mean"],
+        pose_std=arguments["pose_std"],
+        pose_units=int(arguments["pose_units"]),
+        fusion_units=int(arguments["fusion_units"]),
+        rnn_units=rnn_units,
+        cell=arguments["cell"],
+        dynamic_units=int(arguments["dynamic_units"]),
+        fusion_dropout=float(arguments["fusion_dropout"]),
+        dropout=float(arguments["dropout"]),
+    )
+
+
+@keras.saving.register_keras_serializable(package="stadnet_keras")
+class StaDNetHead(_DynamicModel):
+    """The StaDNet head: the dynamic part on precomputed hand embeddings.
+
+    A functional ``keras.Model`` built in ``__init__``; ``get_config()`` returns the
+    constructor arguments, so a saved head reloads (``safe_mode=True``) as the same
+    class with the same flags, and :meth:`StaDNet.from_head` builds the full model from it.
 
     Args:
         num_classes: number of dynamic gesture classes.
@@ -277,97 +326,193 @@ def build_stadnet_head(
             (training split, valid frames); None = identity.
         name: model name.
 
-    Returns:
-        A functional ``keras.Model`` with inputs ``left_embedding``, ``right_embedding``
-        ``(B, T, embedding_dim)`` and ``pose`` ``(B, T, pose_dim)`` (a dict with these
-        keys, or a list in this order) and one output, ``dynamic_gesture`` ``(B, n)``.
+    Inputs ``left_embedding``, ``right_embedding`` ``(B, T, embedding_dim)`` and
+    ``pose`` ``(B, T, pose_dim)`` (a dict with these keys, or a list in this order); one
+    output, ``dynamic_gesture`` ``(B, n)``.
 
     Example:
     ```python
-    head = build_stadnet_head(num_classes=249)
+    head = StaDNetHead(num_classes=249)
     head.compile("adam", "sparse_categorical_crossentropy", metrics=["accuracy"])
     ```
 
     Reference:
     - Mazhar et al., Sensors 2021, §7 Eq. 9 and §9 (multi-stage training).
     """
-    rnn_units = _check_arguments(num_classes, rnn_units, cell, sequence_length)
-    steps = None if sequence_length is None else int(sequence_length)
-    left_embedding = keras.Input(shape=(steps, embedding_dim), name="left_embedding")
-    right_embedding = keras.Input(shape=(steps, embedding_dim), name="right_embedding")
-    pose = keras.Input(shape=(steps, pose_dim), name="pose")
-    mask = FrameMask(name="frame_mask")([pose, left_embedding, right_embedding]) if use_mask else None
-    outputs = _dynamic_branch(
-        left_embedding,
-        right_embedding,
-        pose,
-        mask,
-        num_classes=int(num_classes),
-        pose_mean=pose_mean,
-        pose_std=pose_std,
-        pose_units=int(pose_units),
-        fusion_units=int(fusion_units),
-        rnn_units=rnn_units,
-        cell=cell,
-        dynamic_units=int(dynamic_units),
-        fusion_dropout=float(fusion_dropout),
-        dropout=float(dropout),
-    )
-    inputs = {"left_embedding": left_embedding, "right_embedding": right_embedding, "pose": pose}
-    return keras.Model(inputs=inputs, outputs=outputs, name=name)
+
+    def __init__(
+        self,
+        num_classes,
+        sequence_length=40,
+        embedding_dim=1024,
+        pose_dim=129,
+        pose_units=256,
+        fusion_units=1024,
+        rnn_units=(1024, 1024, 1024),
+        cell="lstm",
+        dynamic_units=512,
+        fusion_dropout=0.85,
+        dropout=0.5,
+        use_mask=False,
+        pose_mean=None,
+        pose_std=None,
+        name="stadnet_head",
+        **kwargs,
+    ):
+        arguments = {key: value for key, value in locals().items() if key in DYNAMIC_ARGUMENTS}
+        rnn_units = _check_arguments(num_classes, rnn_units, cell, sequence_length)
+        arguments["rnn_units"] = rnn_units
+        steps = None if sequence_length is None else int(sequence_length)
+        left_embedding = keras.Input(shape=(steps, int(embedding_dim)), name="left_embedding")
+        right_embedding = keras.Input(shape=(steps, int(embedding_dim)), name="right_embedding")
+        pose = keras.Input(shape=(steps, int(pose_dim)), name="pose")
+        mask = FrameMask(name="frame_mask")([pose, left_embedding, right_embedding]) if use_mask else None
+        outputs = _dynamic_layers((left_embedding, right_embedding, pose), mask, arguments, rnn_units)
+        inputs = {"left_embedding": left_embedding, "right_embedding": right_embedding, "pose": pose}
+        super().__init__(inputs=inputs, outputs=outputs, name=name, **kwargs)
+        self._store_dynamic_arguments(arguments)
+        self.embedding_dim = int(embedding_dim)
+
+    def get_config(self):
+        return {"name": self.name, "trainable": self.trainable, "embedding_dim": self.embedding_dim,
+                **self.dynamic_config()}
 
 
-def build_stadnet(
-    num_classes,
-    static_detector=None,
-    sequence_length=40,
-    image_size=None,
-    pose_dim=129,
-    pose_units=256,
-    fusion_units=1024,
-    rnn_units=(1024, 1024, 1024),
-    cell="lstm",
-    dynamic_units=512,
-    fusion_dropout=0.85,
-    dropout=0.5,
-    use_mask=False,
-    num_static=None,
-    pose_mean=None,
-    pose_std=None,
-    name="stadnet",
-):
-    """Builds the full StaDNet: hand crops + pose in, dynamic and static gestures out.
+@keras.saving.register_keras_serializable(package="stadnet_keras")
+class StaDNet(_DynamicModel):
+    """The full StaDNet: hand crops + pose in, dynamic and static gestures out.
+
+    A functional ``keras.Model`` built in ``__init__`` around a static detector;
+    ``get_config()`` returns the constructor arguments with the detector serialised, so
+    the ``.keras`` file reloads (``safe_mode=True``) as the same class.
 
     Args:
         num_classes: number of dynamic gesture classes.
         static_detector: the static detector ``g_sta`` (a model from
-            :func:`build_static_detector`, or a path to its ``.keras`` file). None builds
-            an untrained one (``weights=None``) of ``image_size`` and ``num_static``.
+            :func:`build_static_detector`, its serialised config, or a path to its
+            ``.keras`` file). None builds an untrained one (``weights=None``) of
+            ``image_size`` and ``num_static``.
         sequence_length: frames per sample ``T`` (40), or None for any length.
         image_size: side ``S`` of the hand crops; None = the detector's (224 when
             building one). A value that differs from the detector's is an error.
         num_static: static classes; None = the detector's (10 when building one).
-        other arguments: as :func:`build_stadnet_head` (same layers, same names).
+        other arguments: as :class:`StaDNetHead` (same layers, same names).
 
-    Returns:
-        A functional ``keras.Model`` with inputs ``left_hand``, ``right_hand``
-        ``(B, T, S, S, 3)`` float in ``[0, 1]`` (all-zero crop = absent hand) and
-        ``pose`` ``(B, T, pose_dim)``; outputs a dict ``{"dynamic_gesture": (B, n),
-        "static_left": (B, T, n_static), "static_right": (B, T, n_static)}``.
+    Inputs ``left_hand``, ``right_hand`` ``(B, T, S, S, 3)`` float in ``[0, 1]``
+    (all-zero crop = absent hand) and ``pose`` ``(B, T, pose_dim)``; outputs a dict
+    ``{"dynamic_gesture": (B, n), "static_left": (B, T, n_static), "static_right": (B, T, n_static)}``.
 
     Example:
     ```python
-    detector = keras.saving.load_model("RUN/static_detector.keras")
-    full = build_stadnet(num_classes=249, static_detector=detector)
-    load_weights_by_name(full, keras.saving.load_model("RUN/head.keras"))
+    head = keras.saving.load_model("RUN/head.keras", safe_mode=True)
+    detector = keras.saving.load_model("RUN/static_detector.keras", safe_mode=True)
+    full = StaDNet.from_head(head, detector)
     ```
 
     Reference:
     - Mazhar et al., Sensors 2021, §7 (Eqs. 8–9, Fig. 10).
     """
-    rnn_units = _check_arguments(num_classes, rnn_units, cell, sequence_length)
+
+    def __init__(
+        self,
+        num_classes,
+        static_detector=None,
+        sequence_length=40,
+        image_size=None,
+        pose_dim=129,
+        pose_units=256,
+        fusion_units=1024,
+        rnn_units=(1024, 1024, 1024),
+        cell="lstm",
+        dynamic_units=512,
+        fusion_dropout=0.85,
+        dropout=0.5,
+        use_mask=False,
+        num_static=None,
+        pose_mean=None,
+        pose_std=None,
+        name="stadnet",
+        **kwargs,
+    ):
+        arguments = {key: value for key, value in locals().items() if key in DYNAMIC_ARGUMENTS}
+        rnn_units = _check_arguments(num_classes, rnn_units, cell, sequence_length)
+        arguments["rnn_units"] = rnn_units
+        static_detector = _resolve_detector(static_detector, image_size, num_static)
+        detector_size = static_detector.input_shape[1]
+        steps = None if sequence_length is None else int(sequence_length)
+        left_hand = keras.Input(shape=(steps, detector_size, detector_size, 3), name="left_hand")
+        right_hand = keras.Input(shape=(steps, detector_size, detector_size, 3), name="right_hand")
+        pose = keras.Input(shape=(steps, int(pose_dim)), name="pose")
+
+        per_frame = FrameDistributed(static_detector, name="static_detector")
+        left_outputs = per_frame(left_hand)
+        right_outputs = per_frame(right_hand)
+        left_present = FramePresence(name="left_presence")(left_hand)
+        right_present = FramePresence(name="right_presence")(right_hand)
+        left_embedding = keras.layers.Multiply(name="left_embedding")([left_outputs["embedding"], left_present])
+        right_embedding = keras.layers.Multiply(name="right_embedding")([right_outputs["embedding"], right_present])
+        static_left = keras.layers.Multiply(name="static_left")([left_outputs["static_gesture"], left_present])
+        static_right = keras.layers.Multiply(name="static_right")([right_outputs["static_gesture"], right_present])
+
+        mask = FrameMask(name="frame_mask")([pose, left_hand, right_hand]) if use_mask else None
+        dynamic_gesture = _dynamic_layers((left_embedding, right_embedding, pose), mask, arguments, rnn_units)
+        inputs = {"left_hand": left_hand, "right_hand": right_hand, "pose": pose}
+        outputs = {"dynamic_gesture": dynamic_gesture, "static_left": static_left, "static_right": static_right}
+        super().__init__(inputs=inputs, outputs=outputs, name=name, **kwargs)
+        self._store_dynamic_arguments(arguments)
+        self.image_size = int(detector_size)
+        self.num_static = int(static_detector.get_layer("static_gesture").units)
+
+    @property
+    def static_detector(self):
+        """The static detector inside the ``static_detector`` layer."""
+        return self.get_layer("static_detector").layer
+
+    def get_config(self):
+        return {"name": self.name, "trainable": self.trainable,
+                "static_detector": keras.saving.serialize_keras_object(self.static_detector),
+                "image_size": self.image_size, "num_static": self.num_static, **self.dynamic_config()}
+
+    @classmethod
+    def from_head(cls, head, static_detector, **overrides):
+        """The full model with ``head``'s architecture and weights around ``static_detector``.
+
+        Args:
+            head: a :class:`StaDNetHead` (or a path to its ``.keras`` file).
+            static_detector: the detector whose embeddings the head was trained on (a
+                model or a path).
+            **overrides: constructor arguments to change (e.g. ``sequence_length=None``).
+
+        Returns:
+            A :class:`StaDNet` whose dynamic layers hold the head's weights (copied by
+            name), with the head's flags (``use_mask``, ``cell``, widths) unchanged.
+        """
+        if isinstance(head, (str, os.PathLike)):
+            head = keras.saving.load_model(os.fspath(head), safe_mode=True, compile=False)
+        if not isinstance(head, StaDNetHead):
+            raise ValueError(
+                f"StaDNet.from_head: expected a StaDNetHead (a head saved by this package). "
+                f"Received: {type(head).__name__} {getattr(head, 'name', '')!r}"
+            )
+        if isinstance(static_detector, (str, os.PathLike)):
+            static_detector = keras.saving.load_model(os.fspath(static_detector), safe_mode=True, compile=False)
+        embedding = int(static_detector.get_layer("embedding").units)
+        if embedding != head.embedding_dim:
+            raise ValueError(
+                f"StaDNet.from_head: the head was trained on {head.embedding_dim}-d embeddings, the static detector "
+                f"{static_detector.name!r} makes {embedding}-d ones. Received: embedding widths {head.embedding_dim} vs {embedding}"
+            )
+        arguments = {**head.dynamic_config(), **overrides}
+        model = cls(static_detector=static_detector, **arguments)
+        load_weights_by_name(model, head)
+        return model
+
+
+def _resolve_detector(static_detector, image_size, num_static):
     if isinstance(static_detector, (str, os.PathLike)):
         static_detector = keras.saving.load_model(os.fspath(static_detector), safe_mode=True)
+    elif isinstance(static_detector, dict):
+        static_detector = keras.saving.deserialize_keras_object(static_detector)
     if static_detector is None:
         static_detector = build_static_detector(
             input_size=224 if image_size is None else image_size,
@@ -386,42 +531,29 @@ def build_stadnet(
             f"`num_static` must match the static detector's {detector_classes} classes. "
             f"Received: num_static={num_static}"
         )
+    return static_detector
 
-    steps = None if sequence_length is None else int(sequence_length)
-    left_hand = keras.Input(shape=(steps, detector_size, detector_size, 3), name="left_hand")
-    right_hand = keras.Input(shape=(steps, detector_size, detector_size, 3), name="right_hand")
-    pose = keras.Input(shape=(steps, pose_dim), name="pose")
 
-    per_frame = FrameDistributed(static_detector, name="static_detector")
-    left_outputs = per_frame(left_hand)
-    right_outputs = per_frame(right_hand)
-    left_present = FramePresence(name="left_presence")(left_hand)
-    right_present = FramePresence(name="right_presence")(right_hand)
-    left_embedding = keras.layers.Multiply(name="left_embedding")([left_outputs["embedding"], left_present])
-    right_embedding = keras.layers.Multiply(name="right_embedding")([right_outputs["embedding"], right_present])
-    static_left = keras.layers.Multiply(name="static_left")([left_outputs["static_gesture"], left_present])
-    static_right = keras.layers.Multiply(name="static_right")([right_outputs["static_gesture"], right_present])
+def build_stadnet_head(num_classes, **kwargs):
+    """Builds a :class:`StaDNetHead` (same arguments); kept as the functional-style entry point.
 
-    mask = FrameMask(name="frame_mask")([pose, left_hand, right_hand]) if use_mask else None
-    dynamic_gesture = _dynamic_branch(
-        left_embedding,
-        right_embedding,
-        pose,
-        mask,
-        num_classes=int(num_classes),
-        pose_mean=pose_mean,
-        pose_std=pose_std,
-        pose_units=int(pose_units),
-        fusion_units=int(fusion_units),
-        rnn_units=rnn_units,
-        cell=cell,
-        dynamic_units=int(dynamic_units),
-        fusion_dropout=float(fusion_dropout),
-        dropout=float(dropout),
-    )
-    inputs = {"left_hand": left_hand, "right_hand": right_hand, "pose": pose}
-    outputs = {"dynamic_gesture": dynamic_gesture, "static_left": static_left, "static_right": static_right}
-    return keras.Model(inputs=inputs, outputs=outputs, name=name)
+    Example:
+    ```python
+    head = build_stadnet_head(num_classes=249, cell="gru")
+    ```
+    """
+    return StaDNetHead(num_classes, **kwargs)
+
+
+def build_stadnet(num_classes, static_detector=None, **kwargs):
+    """Builds a :class:`StaDNet` (same arguments); kept as the functional-style entry point.
+
+    Example:
+    ```python
+    full = build_stadnet(num_classes=249, static_detector=build_static_detector(weights=None))
+    ```
+    """
+    return StaDNet(num_classes, static_detector=static_detector, **kwargs)
 
 
 # ---------------------------------------------------------------------------------------
@@ -497,16 +629,18 @@ def replace_classifier(model, num_classes, dynamic_units=None):
     (freshly initialised, ``num_classes`` outputs); every other weight is copied.
 
     This is the transfer step of the paper's training (§9): the 47-class pre-trained
-    network gets a new classifier for 249 classes. The returned model is independent of
-    ``model`` (no shared layers). Works on the head and on the full model.
+    network gets a new classifier for 249 classes. The copy is built from the model's
+    config with ``num_classes`` (and ``dynamic_units``) changed, so it is the same class
+    with the same flags, independent of ``model`` (no shared layers). Works on
+    :class:`StaDNetHead` and :class:`StaDNet`.
 
     Args:
-        model: a StaDNet head or full model.
+        model: a :class:`StaDNetHead` or :class:`StaDNet`.
         num_classes: number of classes of the new ``dynamic_gesture`` layer.
         dynamic_units: width of the new ``dynamic_fc``; None keeps the old width.
 
     Returns:
-        A new functional ``keras.Model``.
+        A new model of the same class.
 
     Example:
     ```python
@@ -515,22 +649,14 @@ def replace_classifier(model, num_classes, dynamic_units=None):
     """
     if int(num_classes) < 1:
         raise ValueError(f"`num_classes` must be at least 1. Received: num_classes={num_classes}")
-    config = model.get_config()
-    names = set()
-    for layer_config in config["layers"]:
-        layer_name = layer_config["config"]["name"]
-        if layer_name in ("dynamic_fc", "dynamic_gesture"):
-            layer_config.pop("build_config", None)  # built again from the new input shapes
-        if layer_name == "dynamic_gesture":
-            layer_config["config"]["units"] = int(num_classes)
-        elif layer_name == "dynamic_fc" and dynamic_units is not None:
-            layer_config["config"]["units"] = int(dynamic_units)
-        names.add(layer_name)
-    if not {"dynamic_fc", "dynamic_gesture"} <= names:
+    if not isinstance(model, _DynamicModel):
         raise ValueError(
-            f"replace_classifier: {model.name!r} has no `dynamic_fc` and `dynamic_gesture` layers "
-            f"(not a StaDNet model). Received: layers {sorted(names)}"
+            f"replace_classifier: expected a StaDNetHead or StaDNet. Received: {type(model).__name__} {model.name!r}"
         )
-    new_model = keras.Model.from_config(config)
+    config = model.get_config()
+    config["num_classes"] = int(num_classes)
+    if dynamic_units is not None:
+        config["dynamic_units"] = int(dynamic_units)
+    new_model = type(model).from_config(config)
     load_weights_by_name(new_model, model, exclude=("dynamic_fc", "dynamic_gesture"))
     return new_model

@@ -7,7 +7,7 @@ Usage::
 For each video, ``DIR/<relative sub-folders>/<video stem>/`` receives one
 ``<stem>_<12-digit frame>_keypoints.json`` per decoded frame (OpenPose 1.3 layout, one
 person, BODY_25 + both hands, pixel coordinates), exactly what real OpenPose writes, so
-either can be read by :func:`stadnet_keras.pose.keypoints.read_openpose_dir`. A
+either can be read by :func:`stadnet_keras.pose.openpose.read_openpose_dir`. A
 directory input is searched recursively for ``.avi .mp4 .mov .mkv .webm`` files and its
 sub-folders are kept in the output.
 
@@ -36,7 +36,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from stadnet_keras.pose.backends import BACKENDS
-from stadnet_keras.pose.keypoints import atomic_write_text, list_openpose_frames, write_openpose_dir
+from stadnet_keras.io import atomic_write_text
+from stadnet_keras.pose.openpose import list_openpose_frames, write_openpose_dir
 
 VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv", ".webm")
 DONE_MARKER = "extract_pose.done.json"

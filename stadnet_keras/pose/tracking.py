@@ -183,7 +183,7 @@ def track_person(
         frames: ``frames[t]`` is the list of people of frame ``t``, each
             ``{"body": (25, 3), "hand_left": (21, 3), "hand_right": (21, 3)}`` (missing
             hand keys are all-missing hands), as returned by
-            :func:`~stadnet_keras.pose.keypoints.read_openpose_people`.
+            :func:`~stadnet_keras.pose.openpose.read_openpose_people`.
         width: frame width in pixels (0 = estimate from the keypoints).
         height: frame height in pixels (0 = estimate from the keypoints).
         max_jump: largest anchor displacement, in pixels, from the tracked person's

@@ -8,7 +8,7 @@
 Names are imported lazily, so `stadnet train --help` does not load TensorFlow.
 """
 
-import importlib
+from stadnet_keras.exports import lazy_exports
 
 _EXPORTS = {
     "PHASES": "phases",
@@ -29,15 +29,4 @@ _EXPORTS = {
     "train": "trainer",
 }
 
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        module = importlib.import_module(f"stadnet_keras.training.{_EXPORTS[name]}")
-        return getattr(module, name)
-    raise AttributeError(f"module 'stadnet_keras.training' has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(list(globals()) + list(_EXPORTS))
+__getattr__, __dir__, __all__ = lazy_exports(__name__, {name: '.' + module for name, module in _EXPORTS.items()})

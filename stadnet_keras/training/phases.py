@@ -290,7 +290,7 @@ def fit_phases(
         initial_epoch: global epochs already completed.
         first_epoch: global epoch at which `phases[0]` starts.
         loss: compile loss.
-        metrics: compile metrics.
+        metrics: compile metrics: a list for every output, or a dict ``{output: [...]}``.
         train_cnn: unlock the static detector CNN in `all`/`pretrain`.
         strategy: a `tf.distribute.Strategy` (compile runs in its scope) or None.
         steps_per_epoch: `fit` argument.
@@ -325,7 +325,9 @@ def fit_phases(
                 optimizer = resume_optimizer
             else:
                 optimizer = optimizer_factory(phase)
-            model.compile(optimizer=optimizer, loss=loss, metrics=list(metrics), **dict(compile_kwargs or {}))
+            # a dict of per-output metrics (the three-output full model) is passed as is
+            compile_metrics = dict(metrics) if isinstance(metrics, dict) else list(metrics)
+            model.compile(optimizer=optimizer, loss=loss, metrics=compile_metrics, **dict(compile_kwargs or {}))
         resume_optimizer = None
         unlock = PhaseUnlock(name, end_epoch=end, start_epoch=start)
         for callback in callbacks:

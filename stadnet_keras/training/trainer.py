@@ -45,7 +45,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,8 +53,7 @@ import keras
 import numpy as np
 
 from stadnet_keras.config import StaDNetConfig
-from stadnet_keras.pose.keypoints import atomic_write_text
-from stadnet_keras.files import publish
+from stadnet_keras.io import atomic_path, atomic_write_text
 from stadnet_keras.training.phases import (
     PRETRAIN,
     Phase,
@@ -116,17 +114,8 @@ def _write_json(path, value) -> None:
 
 def _save_model(model, path) -> None:
     """`model.save` through a temporary `.keras` file and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".keras")
-    os.close(handle)
-    try:
+    with atomic_path(path) as temporary:
         model.save(temporary, overwrite=True)
-        publish(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
 
 
 # --------------------------------------------------------------------------- data
@@ -696,8 +685,8 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     if chief:
         best = run_dir / "checkpoints" / "best.keras"
         if config.training.checkpoint.export == "best" and best.exists():
-            shutil.copyfile(best, run_dir / ".head.keras.partial")
-            os.replace(run_dir / ".head.keras.partial", run_dir / "head.keras")
+            with atomic_path(run_dir / "head.keras") as temporary:
+                shutil.copyfile(best, temporary)
         else:
             _save_model(model, run_dir / "head.keras")
         _write_json(state_path, state)

@@ -156,7 +156,8 @@ def _tiny_depth_weights(directory):
 
 def test_failures_recorded_and_the_rest_finished(synth_set, tmp_path):
     from stadnet_keras.cli import main
-    from stadnet_keras.pose.keypoints import PoseSequence, write_openpose_dir
+    from stadnet_keras.pose.keypoints import PoseSequence
+    from stadnet_keras.pose.openpose import write_openpose_dir
     from stadnet_keras.video import write_video
 
     good = [r for r in synth_set.records if r.split == "train"][:2]

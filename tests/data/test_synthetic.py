@@ -9,7 +9,8 @@ import pytest
 from stadnet_keras.data import synthetic
 from stadnet_keras.data.isogd import load_isogd, read_isogd_list
 from stadnet_keras.data.manifest import load_manifest
-from stadnet_keras.pose.keypoints import R_WRIST, read_openpose_dir
+from stadnet_keras.pose.keypoints import R_WRIST
+from stadnet_keras.pose.openpose import read_openpose_dir
 from stadnet_keras.video import read_video
 
 

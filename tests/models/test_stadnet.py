@@ -14,7 +14,7 @@ from stadnet_keras.models import (
     load_weights_by_name,
     replace_classifier,
 )
-from stadnet_keras.models.embed import embed_frames
+from stadnet_keras.data.embed import embed_frames
 from tests.keras_helpers import (
     TINY_EMBEDDING_DIM,
     TINY_IMAGE_SIZE,
@@ -315,3 +315,103 @@ def test_replace_classifier_on_full_model(detector):
     inputs = random_videos(1, STEPS, seed=12)
     original, replaced = predict(model, inputs), predict(transfer, inputs)
     np.testing.assert_allclose(original["static_left"], replaced["static_left"], atol=1e-6)
+
+
+# ------------------------------------------------------------------------- model classes
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        {"use_mask": True},
+        {"use_mask": False, "cell": "gru"},
+        {"rnn_units": (6,), "pose_units": 5, "fusion_units": 7, "dynamic_units": 3},
+        {"sequence_length": None, "cell": "gru", "use_mask": True},
+    ],
+    ids=["mask", "gru", "widths", "any-length"],
+)
+def test_head_class_keeps_every_flag_through_a_safe_mode_round_trip(overrides, tmp_path):
+    from stadnet_keras.models.stadnet import StaDNetHead
+
+    keras.utils.set_random_seed(5)
+    head = head_model(**overrides)
+    assert isinstance(head, StaDNetHead)
+    inputs = head_inputs(2, seed=1)
+    for name in inputs:
+        inputs[name][:, 0] = 0  # one padding frame
+    reloaded = assert_save_load_round_trip(head, inputs, directory=tmp_path)
+    assert isinstance(reloaded, StaDNetHead)
+    for key, value in overrides.items():
+        expected = tuple(value) if isinstance(value, tuple) else value
+        assert getattr(reloaded, key) == expected, key
+    assert ("frame_mask" in [layer.name for layer in reloaded.layers]) == reloaded.use_mask
+    np.testing.assert_allclose(reloaded.pose_mean, POSE_MEAN, rtol=1e-6)
+    assert_config_round_trip(head)
+
+
+def test_masked_head_becomes_a_masked_full_model_with_the_same_predictions(detector, tmp_path):
+    """The reported bug: a masked head used to become a full model without `frame_mask`."""
+    from stadnet_keras.models.stadnet import StaDNet
+
+    keras.utils.set_random_seed(6)
+    head = head_model(use_mask=True, cell="gru")
+    randomise(head, seed=3)
+    head.save(tmp_path / "head.keras")
+    full = StaDNet.from_head(tmp_path / "head.keras", detector)
+    assert isinstance(full, StaDNet) and full.use_mask and full.cell == "gru"
+    assert "frame_mask" in [layer.name for layer in full.layers]
+    videos = random_videos(2, STEPS, seed=4, absent=[(0, 0, "pad"), (1, 3, "pad"), (1, 1, "left")])
+    embedded = {"pose": videos["pose"]}
+    for side in ("left", "right"):
+        frames = videos[f"{side}_hand"].reshape(-1, TINY_IMAGE_SIZE, TINY_IMAGE_SIZE, 3)
+        embedded[f"{side}_embedding"] = embed_frames(detector, frames, batch_size=3)[0].reshape(2, STEPS, -1)
+    expected = predict(head, embedded)
+    actual = predict(full, videos)["dynamic_gesture"]
+    np.testing.assert_allclose(actual, expected, atol=1e-5)
+    assert_save_load_round_trip(full, videos, directory=tmp_path)
+
+
+def test_from_head_refuses_a_detector_of_another_embedding_width(detector):
+    from stadnet_keras.models.stadnet import StaDNet
+
+    head = build_stadnet_head(embedding_dim=TINY_EMBEDDING_DIM + 1, **tiny_stadnet_kwargs())
+    with pytest.raises(ValueError, match="embedding widths"):
+        StaDNet.from_head(head, detector)
+
+
+def test_replace_classifier_goes_through_the_config_and_keeps_the_class(detector):
+    from stadnet_keras.models.stadnet import StaDNet, StaDNetHead
+
+    head = head_model(use_mask=True, cell="gru")
+    transfer = replace_classifier(head, num_classes=9, dynamic_units=6)
+    assert isinstance(transfer, StaDNetHead) and transfer.num_classes == 9 and transfer.dynamic_units == 6
+    assert transfer.use_mask and transfer.cell == "gru"
+    assert transfer.get_config() == {**head.get_config(), "num_classes": 9, "dynamic_units": 6}
+    full = full_model(detector)
+    swapped = replace_classifier(full, num_classes=3)
+    assert isinstance(swapped, StaDNet) and swapped.num_classes == 3
+    assert swapped.static_detector is not full.static_detector
+    with pytest.raises(ValueError, match="StaDNetHead or StaDNet"):
+        replace_classifier(keras.Sequential([keras.Input((3,)), keras.layers.Dense(2, name="dynamic_gesture")]), 4)
+
+
+def test_fit_phases_trains_the_full_model_with_per_output_metrics(detector):
+    from stadnet_keras.training.phases import fit_phases
+
+    keras.utils.set_random_seed(7)
+    full = full_model(detector, use_mask=False)
+    videos = random_videos(4, STEPS, seed=5)
+    targets = {
+        "dynamic_gesture": np.array([0, 1, 2, 3]),
+        "static_left": np.zeros((4, STEPS), "int64"),
+        "static_right": np.ones((4, STEPS), "int64"),
+    }
+    losses = {name: "sparse_categorical_crossentropy" for name in targets}
+    metrics = {"dynamic_gesture": ["accuracy"], "static_left": ["accuracy"], "static_right": ["accuracy"]}
+    before = full.get_layer("dynamic_gesture").get_weights()[0].copy()
+    import tensorflow as tf
+
+    dataset = tf.data.Dataset.from_tensor_slices((videos, targets)).batch(2)
+    history = fit_phases(full, dataset, None, [("head", 1)], lambda phase: keras.optimizers.Adam(1e-2),
+                         loss=losses, metrics=metrics)
+    keys = set(history.records[0])
+    assert {"dynamic_gesture_accuracy", "static_left_accuracy", "static_right_accuracy"} <= keys, keys
+    assert not np.array_equal(before, full.get_layer("dynamic_gesture").get_weights()[0])

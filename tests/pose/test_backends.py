@@ -21,16 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stadnet_keras.pose.keypoints import (
-    L_SHOULDER,
-    L_WRIST,
-    NECK,
-    R_SHOULDER,
-    R_WRIST,
-    UPPER_BODY,
-    UPPER_BODY_NAMES,
-    read_openpose_dir,
-)
+from stadnet_keras.pose.keypoints import L_SHOULDER, L_WRIST, NECK, R_SHOULDER, R_WRIST, UPPER_BODY, UPPER_BODY_NAMES
+from stadnet_keras.pose.openpose import read_openpose_dir
 
 pytestmark = pytest.mark.mediapipe
 

@@ -9,7 +9,7 @@ import pytest
 
 from stadnet_keras.cli import main
 from stadnet_keras.pose.extract import DONE_MARKER, FAILURES_FILE, find_videos
-from stadnet_keras.pose.keypoints import list_openpose_frames, read_openpose_dir
+from stadnet_keras.pose.openpose import list_openpose_frames, read_openpose_dir
 from stadnet_keras.video import video_info, write_video
 
 pytestmark = pytest.mark.mediapipe

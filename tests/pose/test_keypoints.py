@@ -7,17 +7,8 @@ import numpy as np
 import pytest
 
 from stadnet_keras.pose import keypoints
-from stadnet_keras.pose.keypoints import (
-    BODY_25_NAMES,
-    NUM_BODY_JOINTS,
-    NUM_HAND_JOINTS,
-    PoseSequence,
-    parse_openpose_people,
-    read_openpose_dir,
-    read_openpose_frame,
-    read_openpose_people,
-    write_openpose_dir,
-)
+from stadnet_keras.pose.keypoints import BODY_25_NAMES, NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.openpose import parse_openpose_people, read_openpose_dir, read_openpose_frame, read_openpose_people, write_openpose_dir
 
 # COCO-18 keypoint names in COCO order (OpenPose documentation), to map by *name*.
 COCO_18_NAMES = (

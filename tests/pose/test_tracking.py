@@ -10,16 +10,9 @@ import json
 import numpy as np
 import pytest
 
-from stadnet_keras.pose.keypoints import (
-    L_SHOULDER,
-    NECK,
-    R_SHOULDER,
-    UPPER_BODY,
-    atomic_write_text,
-    openpose_document,
-    read_openpose_dir,
-    read_openpose_people,
-)
+from stadnet_keras.pose.keypoints import L_SHOULDER, NECK, R_SHOULDER, UPPER_BODY
+from stadnet_keras.io import atomic_write_text
+from stadnet_keras.pose.openpose import openpose_document, read_openpose_dir, read_openpose_people
 from stadnet_keras.pose.tracking import person_anchors, track_person
 
 CANVAS = (1280, 720)

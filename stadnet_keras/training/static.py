@@ -40,6 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
+from stadnet_keras import figures, metrics as metrics_lib
+from stadnet_keras.io import atomic_write_text
+
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 VALID_SPLITS = ("valid", "validation", "val")
 
@@ -363,63 +366,6 @@ def _dataset_class():
 # ---------------------------------------------------------------------------------------
 
 
-def confusion_matrix(true_labels, predicted_labels, num_classes):
-    """``(num_classes, num_classes)`` int64 counts, rows = true class, columns = predicted."""
-    from sklearn.metrics import confusion_matrix as sklearn_confusion_matrix
-
-    return sklearn_confusion_matrix(
-        np.asarray(true_labels, "int64"), np.asarray(predicted_labels, "int64"), labels=np.arange(num_classes)
-    ).astype("int64")
-
-
-def normalise_confusion(counts):
-    """Rows divided by their sums (rows without samples stay zero)."""
-    totals = counts.sum(axis=1, keepdims=True)
-    return np.divide(counts, totals, out=np.zeros(counts.shape, "float64"), where=totals > 0)
-
-
-def _write_confusion_csv(path, normalised, class_names):
-    from stadnet_keras.pose.keypoints import atomic_write_text
-
-    lines = ["true\\predicted," + ",".join(class_names)]
-    for name, row in zip(class_names, normalised):
-        lines.append(name + "," + ",".join(f"{value:.6f}" for value in row))
-    atomic_write_text(path, "\n".join(lines) + "\n")
-
-
-def _write_confusion_png(path, normalised, class_names, title):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    count = len(class_names)
-    figure, axes = plt.subplots(figsize=(max(4.0, 0.6 * count + 2), max(3.5, 0.6 * count + 1.5)))
-    image = axes.imshow(normalised, vmin=0.0, vmax=1.0, cmap="Blues")
-    axes.set_xticks(range(count), class_names, rotation=45, ha="right")
-    axes.set_yticks(range(count), class_names)
-    axes.set_xlabel("predicted")
-    axes.set_ylabel("true")
-    axes.set_title(title)
-    if count <= 20:
-        for row in range(count):
-            for column in range(count):
-                value = normalised[row, column]
-                axes.text(column, row, f"{value:.2f}", ha="center", va="center",
-                          color="white" if value > 0.5 else "black", fontsize=8)
-    figure.colorbar(image, ax=axes, fraction=0.046, pad=0.04)
-    figure.tight_layout()
-    temporary = path.with_name(f".{path.stem}.tmp.png")
-    figure.savefig(temporary, dpi=120)
-    plt.close(figure)
-    os.replace(temporary, path)
-
-
-# ---------------------------------------------------------------------------------------
-# Training
-# ---------------------------------------------------------------------------------------
-
-
 def recalibrate_batch_norm(model, batches, max_batches: int = 50) -> int:
     """Re-estimate every BatchNormalization layer's moving statistics ("precise BN").
 
@@ -512,7 +458,6 @@ def train_static_detector(
     import keras
 
     from stadnet_keras.models.static_detector import build_static_detector
-    from stadnet_keras.pose.keypoints import atomic_write_text
 
     out = Path(out)
     if int(epochs) < 1 or int(batch_size) < 1:
@@ -565,8 +510,8 @@ def train_static_detector(
         true_labels = source.labels[eval_indices]
         predicted = probabilities.argmax(axis=-1)
         num_classes = len(source.class_names)
-        counts = confusion_matrix(true_labels, predicted, num_classes)
-        normalised = normalise_confusion(counts)
+        counts = metrics_lib.confusion_counts(true_labels, predicted, num_classes)
+        normalised = metrics_lib.normalize_confusion(counts)
         accuracy = float((predicted == true_labels).mean())
 
         out.mkdir(parents=True, exist_ok=True)
@@ -607,10 +552,10 @@ def train_static_detector(
             "evaluated_predictions": predicted.astype(int).tolist(),
         }
         atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
-        _write_confusion_csv(out / "confusion.csv", normalised, source.class_names)
-        _write_confusion_png(
-            out / "confusion.png", normalised, source.class_names,
-            f"static detector, {evaluated_on} accuracy {accuracy:.1%} (n={len(eval_indices)})",
+        atomic_write_text(out / "confusion.csv", metrics_lib.confusion_csv(normalised, source.class_names, digits=6))
+        figures.plot_confusion_matrix(
+            normalised, class_names=list(source.class_names), path=out / "confusion.png",
+            title=f"static detector, {evaluated_on} accuracy {accuracy:.1%} (n={len(eval_indices)})",
         )
         return metrics
     finally:

@@ -10,13 +10,12 @@ import numpy as np
 import pytest
 
 from stadnet_keras import cli
-from stadnet_keras.models.train_static import (
+from stadnet_keras.metrics import confusion_counts as confusion_matrix, normalize_confusion as normalise_confusion
+from stadnet_keras.training.static import (
     Augmentation,
     FeaturesSource,
     FolderSource,
     background_mask,
-    confusion_matrix,
-    normalise_confusion,
     train_static_detector,
 )
 
@@ -231,7 +230,7 @@ def test_recalibrate_batch_norm_sets_moving_statistics_to_the_batch_average():
     """Precise BN: after the pass, moving mean / variance = mean of the per-batch statistics."""
     import keras
 
-    from stadnet_keras.models.train_static import recalibrate_batch_norm
+    from stadnet_keras.training.static import recalibrate_batch_norm
 
     inputs = keras.Input((3,))
     norm = keras.layers.BatchNormalization(momentum=0.99, name="norm")

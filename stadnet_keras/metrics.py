@@ -41,6 +41,8 @@ Reference:
 
 from __future__ import annotations
 
+import csv
+import io
 import warnings
 
 import numpy as np
@@ -404,3 +406,22 @@ def classification_metrics(probabilities, labels, threshold: float = PAPER_THRES
         "thresholded_accuracy": thresholded_accuracy(probabilities, labels, threshold),
         "threshold": float(threshold),
     }
+
+
+def confusion_csv(matrix, class_names, digits: int | None = None) -> str:
+    """A confusion matrix as CSV text: header ``true\\predicted,<names>``, one row per true class.
+
+    Args:
+        matrix: ``(C, C)`` counts or fractions.
+        class_names: ``C`` names.
+        digits: decimals for fractions; None writes integer counts.
+    """
+    names = [str(name) for name in class_names]
+    matrix = np.asarray(matrix)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(["true\\predicted"] + names)
+    for row in range(matrix.shape[0]):
+        values = matrix[row]
+        writer.writerow([names[row]] + [f"{value:.{digits}f}" if digits is not None else str(int(value)) for value in values])
+    return buffer.getvalue()

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from stadnet_keras.evaluation import metrics
+from stadnet_keras import metrics
 
 # Hand-worked example (4 classes, 5 videos):
 #   row 0: true 0, argmax 0, p_true 0.70 > 0.65      -> top-1, thresholded

@@ -24,12 +24,12 @@ keras = pytest.importorskip("keras")
 
 from stadnet_keras.cli import main as cli_main  # noqa: E402
 from stadnet_keras.data.sequences import pad_or_trim  # noqa: E402
-from stadnet_keras.data.stream import make_synthetic_stream  # noqa: E402
+from stadnet_keras.data.synthetic_stream import make_synthetic_stream  # noqa: E402
 from stadnet_keras.pose.descriptors import dynamic_features, normalise_joints, upper_body  # noqa: E402
 from stadnet_keras.pose.filter import filter_pose  # noqa: E402
 from stadnet_keras.pose.keypoints import L_SHOULDER, R_SHOULDER  # noqa: E402
 from stadnet_keras.spotting import Segment, SpottingConfig, match_segments, motion_energy, segment_scores  # noqa: E402
-from stadnet_keras.streaming import StreamRecognizer, scale_spotting  # noqa: E402
+from stadnet_keras.inference.live import StreamRecognizer, scale_spotting  # noqa: E402
 
 from tests.run_helpers import CLASS_NAMES, EMBEDDING_DIM, SIZE, make_tiny_run  # noqa: E402
 #: Floor of precision and recall of the spotted segments (IoU >= 0.5) on the module's
@@ -188,8 +188,8 @@ def test_latency_summary(streamed):
 def test_segment_input_equals_the_offline_pipeline_on_the_clip_alone(tiny_run):
     """An isolated clip streamed as one segment gives the head what prepare + embed give."""
     from stadnet_keras.data.synthetic import make_subjects, make_video
-    from stadnet_keras.hands import video_features
-    from stadnet_keras.models.embed import embed_frames
+    from stadnet_keras.clip import video_features
+    from stadnet_keras.data.embed import embed_frames
 
     rng = np.random.default_rng(11)
     subject = make_subjects(3, seed=4)[1]

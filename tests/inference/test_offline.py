@@ -17,8 +17,8 @@ from stadnet_keras.cli import main as cli_main  # noqa: E402
 from stadnet_keras.data.sequences import pad_or_trim  # noqa: E402
 from stadnet_keras.data.synthetic import make_subjects, make_video  # noqa: E402
 from stadnet_keras.inference import Recognizer, load_run  # noqa: E402
-from stadnet_keras.models.embed import embed_frames  # noqa: E402
-from stadnet_keras.pose.keypoints import write_openpose_dir  # noqa: E402
+from stadnet_keras.data.embed import embed_frames  # noqa: E402
+from stadnet_keras.pose.openpose import write_openpose_dir  # noqa: E402
 from stadnet_keras.video import read_video, write_video  # noqa: E402
 
 from tests.run_helpers import CLASS_NAMES, make_tiny_run  # noqa: E402
@@ -95,7 +95,7 @@ def test_bad_inputs_are_one_line_errors(setup, tmp_path, capsys):
                                            np.zeros((3, 129), np.float32))
 
 
-def test_full_model_without_config_yaml_reads_the_widths_off_the_head(setup, tmp_path):
+def test_full_model_without_config_yaml_comes_from_the_head_config(setup, tmp_path):
     import shutil
 
     from stadnet_keras.inference import full_model_from_run
@@ -104,7 +104,6 @@ def test_full_model_without_config_yaml_reads_the_widths_off_the_head(setup, tmp
     shutil.copytree(setup["run"]["run"], run)
     (run / "config.yaml").unlink()
     artifacts = load_run(run)
-    assert artifacts.model_kwargs == {}
     full = full_model_from_run(artifacts)
     assert [layer.name for layer in full.layers if layer.name.startswith("rnn_")] == ["rnn_1"]
     assert full.get_layer("dynamic_fc").units == 8

@@ -29,13 +29,15 @@ command continues from ``done``; the finished file is renamed to ``OUT``. An exi
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
+
+from stadnet_keras.io import atomic_path
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -130,10 +132,8 @@ def _validate_features(source, path):
     return left.shape[0], left.shape[1], left.shape[2]
 
 
-def _create_output(partial_path, source, features_path, detector, detector_label, count, steps, dims):
+def _create_output(partial_path, source, features_path, class_names, detector_label, count, steps, dims):
     import h5py
-
-    from stadnet_keras.models.static_detector import static_class_names
 
     embedding_dim, num_static = dims
     target = h5py.File(partial_path, "w")
@@ -156,7 +156,7 @@ def _create_output(partial_path, source, features_path, detector, detector_label
     if any(name in source for name in RENAMED_DATASETS) and "static_class_names" in source.attrs:
         target.attrs["static_label_class_names"] = source.attrs["static_class_names"]
     target.attrs["kind"] = "embeddings"
-    target.attrs["static_class_names"] = json.dumps(list(static_class_names(detector)))
+    target.attrs["static_class_names"] = json.dumps(list(class_names))
     target.attrs["embedding_dim"] = embedding_dim
     target.attrs["num_static"] = num_static
     target.attrs["detector"] = detector_label
@@ -200,12 +200,15 @@ def embed_features(
     stop_after=None,
     samples_per_chunk=None,
     progress=True,
+    static_class_names=None,
+    detector_label=None,
 ):
     """Writes the embeddings file of a features file (resumable; see the module docs).
 
     Args:
         features_path: features HDF5 (``left``, ``right``, ``pose``, … see DESIGN §7).
-        detector: a static detector model, or a path to its ``.keras`` file.
+        detector: a loaded static detector model (``stadnet embed`` loads the
+            ``.keras`` file; this module stays below the models stage).
         out_path: embeddings HDF5 to write.
         batch_size: frames per detector call.
         overwrite: recompute even if ``out_path`` exists (and discard a partial file).
@@ -214,6 +217,9 @@ def embed_features(
         samples_per_chunk: samples read, embedded and written together (default: about
             four detector batches of frames).
         progress: show a tqdm progress bar.
+        static_class_names: names of the detector's static classes, stored in the file
+            (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
+        detector_label: how the file names the detector (default: its model name).
 
     Returns:
         dict with ``path`` (``out_path``, or the partial file when stopped early),
@@ -222,14 +228,12 @@ def embed_features(
 
     Example:
     ```python
-    embed_features("features.h5", "RUN/static_detector.keras", "embeddings.h5")
+    detector = keras.saving.load_model("RUN/static_detector.keras", safe_mode=True)
+    embed_features("features.h5", detector, "embeddings.h5")
     ```
     """
     import h5py
-    import keras
     from tqdm.auto import tqdm
-
-    import stadnet_keras.models  # noqa: F401 - registers the custom objects for loading
 
     features_path = Path(features_path)
     out_path = Path(out_path)
@@ -244,13 +248,14 @@ def embed_features(
     if overwrite and partial_path.exists():
         partial_path.unlink()
 
-    detector_label = "<in-memory model>"
     if isinstance(detector, (str, os.PathLike)):
-        detector_label = str(Path(detector).resolve())
-        if not Path(detector).exists():
-            raise FileNotFoundError(f"{detector}: static detector file not found")
-        detector = keras.saving.load_model(os.fspath(detector), safe_mode=True)
+        raise ValueError(
+            f"embed_features: pass the loaded static detector, not its path (stadnet embed loads it). Received: {detector}"
+        )
     embedding_dim, num_static, detector_size = _detector_dims(detector)
+    if static_class_names is None:
+        static_class_names = getattr(detector, "class_names", None) or [str(index) for index in range(num_static)]
+    detector_label = detector_label or f"<model {detector.name}>"
     batch_size = int(batch_size)
     if batch_size < 1:
         raise ValueError(f"`batch_size` must be at least 1. Received: batch_size={batch_size}")
@@ -267,7 +272,7 @@ def embed_features(
         if partial_path.exists():
             target = _open_partial(partial_path, features_path, count, steps, dims)
         else:
-            target = _create_output(partial_path, source, features_path, detector, detector_label, count, steps, dims)
+            target = _create_output(partial_path, source, features_path, static_class_names, detector_label, count, steps, dims)
         chunk = int(samples_per_chunk or max(1, math.ceil(2 * batch_size / steps)))
         try:
             done = int(target.attrs["done"])
@@ -314,32 +319,61 @@ def embed_features(
     }
 
 
-def configure_parser(parser: argparse.ArgumentParser):
-    """Arguments of ``stadnet embed``."""
-    parser.add_argument("features", type=Path, metavar="FEATURES.h5", help="features HDF5 (from `stadnet prepare`)")
-    parser.add_argument("--detector", type=Path, required=True, metavar="PATH",
-                        help="static detector .keras file (from `stadnet train-static`)")
-    parser.add_argument("--out", type=Path, required=True, metavar="EMB.h5", help="embeddings HDF5 to write")
-    parser.add_argument("--batch-size", type=int, default=64, help="frames per detector call (default: 64)")
-    parser.add_argument("--overwrite", action="store_true", help="recompute even if the output exists")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+# --------------------------------------------------------------------------- stream ablation
+
+#: Datasets of an embeddings file that carry each stream.
+STREAM_DATASETS = {
+    "pose": ("pose",),
+    "hands": ("left_embedding", "right_embedding", "static_left", "static_right"),
+}
 
 
-def run(args) -> int:
-    """Runs ``stadnet embed``; returns the exit status."""
-    result = embed_features(
-        args.features,
-        args.detector,
-        args.out,
-        batch_size=args.batch_size,
-        overwrite=args.overwrite,
-        progress=not args.no_progress,
-    )
-    if result["frames_embedded"] == 0 and result["frames_absent"] == 0 and result["complete"]:
-        print(f"{result['path']}: already complete ({result['samples']} samples); use --overwrite to recompute")
-    else:
-        print(
-            f"{result['path']}: {result['done']}/{result['samples']} samples; this run embedded "
-            f"{result['frames_embedded']} hand crops, {result['frames_absent']} absent (zero embeddings)"
-        )
-    return 0 if result["complete"] else 1
+def zero_stream_copy(embeddings, out, stream: str) -> Path:
+    """Copy an embeddings HDF5 file with one input stream set to zero.
+
+    ``stream="pose"`` zeroes ``pose`` (``x_dyn``) and sets the ``pose_mean`` /
+    ``pose_std`` attributes to 0 / 1 (the statistics of an all-zero stream), so the
+    model's ``pose_normalization`` passes exact zeros. ``stream="hands"`` zeroes
+    ``left_embedding``, ``right_embedding`` and the static probabilities. Everything
+    else (labels, splits, lengths, the other stream, attributes) is copied unchanged,
+    so training on the copy with the same config is "the same code with one stream
+    zeroed at train and test time". Written to a temporary file, then renamed.
+
+    Args:
+        embeddings: source embeddings HDF5.
+        out: destination path.
+        stream: ``"pose"`` or ``"hands"``.
+
+    Returns:
+        ``out`` as a Path.
+    """
+    if stream not in STREAM_DATASETS:
+        raise ValueError(f"`stream` must be one of {', '.join(STREAM_DATASETS)}. Received: stream={stream!r}")
+    embeddings, out = Path(embeddings), Path(out)
+    if not embeddings.is_file():
+        raise FileNotFoundError(f"embeddings file not found: {embeddings}")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out) as temporary:
+        shutil.copyfile(embeddings, temporary)
+        _zero_datasets(temporary, embeddings, stream)
+    return out
+
+
+def _zero_datasets(temporary, embeddings, stream):
+    import h5py
+
+    with h5py.File(temporary, "r+") as handle:
+        names = [name for name in STREAM_DATASETS[stream] if name in handle]
+        if not names:
+            raise ValueError(f"{embeddings}: no dataset of stream {stream!r}. Received: datasets {sorted(handle.keys())}")
+        for name in names:
+            dataset = handle[name]
+            chunk = dataset.chunks[0] if dataset.chunks else dataset.shape[0]
+            for start in range(0, dataset.shape[0], max(1, chunk)):
+                stop = min(dataset.shape[0], start + max(1, chunk))
+                dataset[start:stop] = np.zeros((stop - start,) + dataset.shape[1:], dataset.dtype)
+        if stream == "pose":
+            for key, value in (("pose_mean", 0.0), ("pose_std", 1.0)):
+                if key in handle.attrs:
+                    handle.attrs[key] = np.full(np.shape(handle.attrs[key]), value, np.float32)
+        handle.attrs["ablation_zeroed"] = json.dumps(names)

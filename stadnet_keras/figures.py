@@ -23,7 +23,7 @@ from matplotlib.colors import Normalize, PowerNorm
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 
-from stadnet_keras.evaluation._files import atomic_write
+from stadnet_keras.io import atomic_path
 
 #: Up to this many classes the heat-map prints cell values and class names.
 ANNOTATE_MAX_CLASSES = 30
@@ -51,7 +51,9 @@ def save_figure(figure: Figure, path, dpi: int = 150) -> Path:
     Returns:
         The path written.
     """
-    return atomic_write(path, lambda temporary: figure.savefig(temporary, dpi=dpi, format="png", facecolor="white"))
+    with atomic_path(path) as temporary:
+        figure.savefig(temporary, dpi=dpi, format="png", facecolor="white")
+    return Path(path)
 
 
 def tick_step(num_classes: int, max_ticks: int = 25) -> int:

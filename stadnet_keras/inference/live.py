@@ -63,91 +63,12 @@ from stadnet_keras.data.sequences import pad_or_trim
 from stadnet_keras.hands import (
     DEFAULT_DEPTH, REFERENCE_HEIGHT, SIDES, box_sides, crop_hands, forearm_angles, hand_centres,
 )
+from stadnet_keras.inference.results import FrameResult, GestureEvent, static_entry, top_k_entries
 from stadnet_keras.pose.descriptors import dynamic_features, normalise_joints, upper_body
 from stadnet_keras.pose.filter import PoseStreamFilter
 from stadnet_keras.spotting import MotionSpotter, Segment, SpottingConfig, motion_energy
 
 _DEPTH_KEYS = ("neck", "left", "right")
-
-
-# stadnet_keras.inference re-exports this module's classes, so it is imported lazily here.
-def _static_entry(probabilities, present, names):
-    from stadnet_keras.inference import _static_entry as entry
-
-    return entry(probabilities, present, names)
-
-
-def _top_k(probabilities, names, k):
-    from stadnet_keras.inference import _top_k as top_k
-
-    return top_k(probabilities, names, k)
-
-
-@dataclasses.dataclass
-class FrameResult:
-    """What the stream reports for one (filtered) frame.
-
-    Attributes:
-        frame: 0-based index of the frame in the stream (the filter output lags the input
-            by ``(K - 1) / 2`` frames, the index is the frame's own).
-        left: ``{"label", "probability"}`` static gesture of the left hand, ``None`` if absent.
-        right: the same for the right hand.
-        energy: motion energy of the normalised skeleton at this frame (px/s).
-        in_gesture: whether the spotter is inside a gesture after this frame.
-        boxes: ``(2, 4)`` hand boxes ``(centre_x, centre_y, side, angle)`` in the frame's
-            pixels (row 0 left, row 1 right; zeros where absent).
-        keypoints: the filtered ``{"body" (25, 3), "hand_left" (21, 3), "hand_right" (21, 3)}``
-            in the frame's pixels.
-        image: the RGB frame itself (for rendering; not copied).
-        processing_ms: time of the :meth:`StreamRecognizer.push` call that produced it.
-    """
-
-    frame: int
-    left: dict | None
-    right: dict | None
-    energy: float
-    in_gesture: bool
-    boxes: np.ndarray
-    keypoints: dict
-    image: np.ndarray | None
-    processing_ms: float
-
-    def to_json(self) -> dict:
-        return {"type": "frame", "frame": self.frame, "left": self.left, "right": self.right,
-                "energy": round(float(self.energy), 3), "in_gesture": bool(self.in_gesture),
-                "processing_ms": round(float(self.processing_ms), 3)}
-
-
-@dataclasses.dataclass
-class GestureEvent:
-    """A dynamic gesture spotted in the stream (frames ``start`` … ``end`` inclusive).
-
-    Attributes:
-        start: first frame of the gesture.
-        end: last frame.
-        label: top-1 dynamic class name.
-        index: its 0-based index.
-        score: its probability.
-        top_k: ``[{label, index, probability}, ...]``.
-        reported_at: index of the last frame pushed when the gesture was reported.
-        delay_frames: ``reported_at - end``.
-        delay_ms: ``delay_frames`` at the stream's frame rate + compute of the reporting call.
-        wall_delay_ms: measured time from the arrival of frame ``end`` to the report.
-    """
-
-    start: int
-    end: int
-    label: str
-    index: int
-    score: float
-    top_k: list
-    reported_at: int
-    delay_frames: int
-    delay_ms: float
-    wall_delay_ms: float
-
-    def to_json(self) -> dict:
-        return {"type": "gesture", **dataclasses.asdict(self)}
 
 
 def _stats(values) -> dict:
@@ -272,7 +193,7 @@ class StreamRecognizer:
             keep_images: keep frames in the results (rendering).
             warm_up: run both models once on zeros first (:meth:`warm_up`).
         """
-        from stadnet_keras.inference import load_run
+        from stadnet_keras.inference.offline import load_run
 
         artifacts = load_run(run_dir)
         if depth_estimators is None:
@@ -446,8 +367,8 @@ class StreamRecognizer:
         closed = self.spotter.push(energy)
         result = FrameResult(
             frame=index,
-            left=_static_entry(static[0], present[0], self.static_class_names),
-            right=_static_entry(static[1], present[1], self.static_class_names),
+            left=static_entry(static[0], present[0], self.static_class_names),
+            right=static_entry(static[1], present[1], self.static_class_names),
             energy=energy,
             in_gesture=self.spotter.in_gesture,
             boxes=boxes,
@@ -494,7 +415,7 @@ class StreamRecognizer:
         probabilities = np.asarray(self.head.predict_on_batch(self.segment_inputs(segment)))[0]
         finished = time.perf_counter()
         self.head_times_ms.append(1000.0 * (finished - head_started))
-        ranked = _top_k(probabilities, self.class_names, self.top_k)
+        ranked = top_k_entries(probabilities, self.class_names, self.top_k)
         reported_at = self._pushed - 1
         delay_frames = reported_at - segment.end
         arrival = next((moment for frame, moment in self._arrivals if frame == segment.end), started)

@@ -1,7 +1,7 @@
 """End-to-end recognition from RGB video: offline (:class:`Recognizer`) and live (:class:`StreamRecognizer`).
 
 Offline, one clip: pose (MediaPipe Holistic, or OpenPose JSON) -> skeleton filter ->
-depth -> ``x_dyn`` and oriented hand crops (:func:`stadnet_keras.hands.video_features`)
+depth -> ``x_dyn`` and oriented hand crops (:func:`stadnet_keras.clip.video_features`)
 -> symmetric pad / trim to ``T`` -> full StaDNet -> top-k dynamic gestures and per-frame
 static gestures of each hand.
 
@@ -25,8 +25,10 @@ from pathlib import Path
 import numpy as np
 
 from stadnet_keras.data.sequences import pad_or_trim, sequence_window
-from stadnet_keras.hands import video_features
-from stadnet_keras.pose.keypoints import PoseSequence, read_openpose_dir
+from stadnet_keras.clip import video_features
+from stadnet_keras.inference.results import static_entry, top_k_entries
+from stadnet_keras.pose.keypoints import PoseSequence
+from stadnet_keras.pose.openpose import read_openpose_dir
 
 SIDES = ("left", "right")
 
@@ -43,7 +45,6 @@ class RunArtifacts:
     sequence_length: int
     image_size: int
     layout: str
-    model_kwargs: dict
     run_dir: Path
 
 
@@ -89,18 +90,6 @@ def load_run(run_dir) -> RunArtifacts:
     class_names = _read_json(run_dir / "class_names.json", "class_names.json")
     attributes = data.get("attributes", {}) if isinstance(data, dict) else {}
     sequence_length = int(head.input_shape["pose"][1] if isinstance(head.input_shape, dict) else head.input_shape[2][1])
-    model_kwargs = {}
-    config_path = run_dir / "config.yaml"
-    if config_path.exists():
-        from stadnet_keras.config import load_config
-
-        model_config = dataclasses.asdict(load_config(config_path).model)
-        model_kwargs = {
-            key: model_config[key]
-            for key in ("pose_units", "fusion_units", "rnn_units", "cell", "dynamic_units", "fusion_dropout", "dropout", "use_mask")
-            if key in model_config
-        }
-        model_kwargs["rnn_units"] = tuple(model_kwargs.get("rnn_units", ()))
     return RunArtifacts(
         head=head,
         static_detector=detector,
@@ -109,57 +98,19 @@ def load_run(run_dir) -> RunArtifacts:
         sequence_length=sequence_length,
         image_size=int(detector.input_shape[1]),
         layout=str(attributes.get("layout", data.get("layout", "paper"))),
-        model_kwargs=model_kwargs,
         run_dir=run_dir,
     )
 
 
 def full_model_from_run(artifacts: RunArtifacts):
-    """The full StaDNet (images in) with the run's head weights loaded by name."""
-    from stadnet_keras.models.stadnet import build_stadnet, load_weights_by_name
+    """The full StaDNet (images in) built from the run's head and static detector.
 
-    num_classes = int(artifacts.head.get_layer("dynamic_gesture").units)
-    kwargs = dict(artifacts.model_kwargs)
-    if not kwargs:  # no config.yaml: read the widths off the head's layers
-        head = artifacts.head
+    The head is a :class:`~stadnet_keras.models.stadnet.StaDNetHead`, whose config holds
+    every constructor argument (widths, ``cell``, ``use_mask``), so nothing is guessed.
+    """
+    from stadnet_keras.models.stadnet import StaDNet
 
-        def units(name):
-            layer = head.get_layer(name)
-            return getattr(layer, "layer", layer).units  # time-distributed wrappers hold a Dense
-
-        rnn = sorted((layer for layer in head.layers if layer.name.startswith("rnn_")),
-                     key=lambda layer: int(layer.name.split("_")[1]))
-        kwargs = dict(
-            pose_units=units("pose_fc"),
-            fusion_units=units("fusion_fc"),
-            rnn_units=tuple(layer.units for layer in rnn),
-            cell="gru" if rnn and "GRU" in type(rnn[0]).__name__ else "lstm",
-            dynamic_units=units("dynamic_fc"),
-        )
-    full = build_stadnet(
-        num_classes,
-        static_detector=artifacts.static_detector,
-        sequence_length=artifacts.sequence_length,
-        pose_dim=int(artifacts.head.get_layer("pose_normalization").output.shape[-1]),
-        **kwargs,
-    )
-    load_weights_by_name(full, artifacts.head)
-    return full
-
-
-def _top_k(probabilities: np.ndarray, names, k: int) -> list[dict]:
-    order = np.argsort(-probabilities)[: max(1, int(k))]
-    return [
-        {"label": str(names[index]) if index < len(names) else str(index), "index": int(index), "probability": float(probabilities[index])}
-        for index in order
-    ]
-
-
-def _static_entry(probabilities: np.ndarray, present: bool, names) -> dict | None:
-    if not present:
-        return None
-    index = int(np.argmax(probabilities))
-    return {"label": str(names[index]), "probability": float(probabilities[index])}
+    return StaDNet.from_head(artifacts.head, artifacts.static_detector, sequence_length=artifacts.sequence_length)
 
 
 # --------------------------------------------------------------------------- offline
@@ -228,7 +179,7 @@ class Recognizer:
             return backend.extract_video(video)
 
     def features(self, video, pose_dir=None):
-        """:class:`stadnet_keras.hands.VideoFeatures` of a clip, at the model's crop size."""
+        """:class:`stadnet_keras.clip.VideoFeatures` of a clip, at the model's crop size."""
         sequence = self.pose(video, pose_dir)
         if len(sequence) == 0:
             raise ValueError(f"{video}: no frames with pose. Received: an empty pose sequence")
@@ -305,8 +256,8 @@ class Recognizer:
         static = [
             {
                 "frame": frame,
-                "left": _static_entry(outputs["static_left"][frame], present[frame, 0], self.static_class_names),
-                "right": _static_entry(outputs["static_right"][frame], present[frame, 1], self.static_class_names),
+                "left": static_entry(outputs["static_left"][frame], present[frame, 0], self.static_class_names),
+                "right": static_entry(outputs["static_right"][frame], present[frame, 1], self.static_class_names),
             }
             for frame in range(features.num_frames)
         ]
@@ -314,7 +265,7 @@ class Recognizer:
             "video": str(video),
             "frames": int(features.num_frames),
             "fps": float(features.sequence.fps),
-            "dynamic": _top_k(outputs["dynamic"], self.class_names, top_k),
+            "dynamic": top_k_entries(outputs["dynamic"], self.class_names, top_k),
             "static": static,
             "timing_ms": {
                 "features": 1000.0 * (prepared - started),
@@ -347,6 +298,3 @@ class Recognizer:
             return save_png(path, overlay[len(overlay) // 2])
         return write_overlay_video(path, overlay, features.sequence.fps)
 
-
-# The live form lives in its own module; re-exported here as part of the inference API.
-from stadnet_keras.streaming import FrameResult, GestureEvent, StreamRecognizer  # noqa: E402,F401

@@ -26,7 +26,7 @@ through :func:`stadnet_keras.cli.main`.
 
 Example:
 ```python
-from stadnet_keras import notebook_utils as nbu
+import notebook_utils as nbu
 smoke = nbu.smoke_pipeline("runs/notebooks/smoke")
 print(nbu.read_json(smoke.evaluation_dir / "metrics.json")["top1_accuracy"])
 ```
@@ -439,58 +439,5 @@ def run_summary(run_dir) -> dict:
             "command": info.get("command"), "epochs_per_phase": phases}
 
 
-# ----------------------------------------------------------------------------- stream ablation
-
-#: Datasets of an embeddings file that carry each stream.
-STREAM_DATASETS = {
-    "pose": ("pose",),
-    "hands": ("left_embedding", "right_embedding", "static_left", "static_right"),
-}
-
-
-def zero_stream_copy(embeddings, out, stream: str) -> Path:
-    """Copy an embeddings HDF5 file with one input stream set to zero.
-
-    ``stream="pose"`` zeroes ``pose`` (``x_dyn``) and sets the ``pose_mean`` /
-    ``pose_std`` attributes to 0 / 1 (the statistics of an all-zero stream), so the
-    model's ``pose_normalization`` passes exact zeros. ``stream="hands"`` zeroes
-    ``left_embedding``, ``right_embedding`` and the static probabilities. Everything
-    else (labels, splits, lengths, the other stream, attributes) is copied unchanged,
-    so training on the copy with the same config is "the same code with one stream
-    zeroed at train and test time". Written to a temporary file, then renamed.
-
-    Args:
-        embeddings: source embeddings HDF5.
-        out: destination path.
-        stream: ``"pose"`` or ``"hands"``.
-
-    Returns:
-        ``out`` as a Path.
-    """
-    import h5py
-
-    if stream not in STREAM_DATASETS:
-        raise ValueError(f"`stream` must be one of {', '.join(STREAM_DATASETS)}. Received: stream={stream!r}")
-    embeddings, out = Path(embeddings), Path(out)
-    if not embeddings.is_file():
-        raise FileNotFoundError(f"embeddings file not found: {embeddings}")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    temporary = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    shutil.copyfile(embeddings, temporary)
-    with h5py.File(temporary, "r+") as handle:
-        names = [name for name in STREAM_DATASETS[stream] if name in handle]
-        if not names:
-            raise ValueError(f"{embeddings}: no dataset of stream {stream!r}. Received: datasets {sorted(handle.keys())}")
-        for name in names:
-            dataset = handle[name]
-            chunk = dataset.chunks[0] if dataset.chunks else dataset.shape[0]
-            for start in range(0, dataset.shape[0], max(1, chunk)):
-                stop = min(dataset.shape[0], start + max(1, chunk))
-                dataset[start:stop] = np.zeros((stop - start,) + dataset.shape[1:], dataset.dtype)
-        if stream == "pose":
-            for key, value in (("pose_mean", 0.0), ("pose_std", 1.0)):
-                if key in handle.attrs:
-                    handle.attrs[key] = np.full(np.shape(handle.attrs[key]), value, np.float32)
-        handle.attrs["ablation_zeroed"] = json.dumps(names)
-    os.replace(temporary, out)
-    return out
+# the stream ablation's copy lives with the embeddings schema it edits
+from stadnet_keras.data.embed import STREAM_DATASETS, zero_stream_copy  # noqa: E402,F401

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from stadnet_keras.evaluation import figures, metrics
+from stadnet_keras import figures, metrics
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 STATIC_NAMES = ["A", "F", "D", "L", "7", "5", "V", "W", "Y", "none"]

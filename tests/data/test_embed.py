@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from stadnet_keras import cli
-from stadnet_keras.models import embed as embed_module
-from stadnet_keras.models.embed import embed_features, embed_frames
+from stadnet_keras.data import embed as embed_module
+from stadnet_keras.data.embed import embed_features, embed_frames
 from tests.keras_helpers import TINY_EMBEDDING_DIM, TINY_IMAGE_SIZE, TINY_NUM_STATIC, predict, tiny_static_detector
 
 COUNT, STEPS, SIZE = 4, 3, TINY_IMAGE_SIZE

@@ -1,7 +1,7 @@
 """A synthetic *continuous* stream: synthetic gesture clips with rest periods between them.
 
 For testing and benchmarking gesture spotting (:mod:`stadnet_keras.spotting`,
-:class:`stadnet_keras.streaming.StreamRecognizer`). One synthetic person (a subject of
+:class:`stadnet_keras.inference.live.StreamRecognizer`). One synthetic person (a subject of
 :func:`stadnet_keras.data.synthetic.make_subjects`) stands in front of one background
 and performs ``clips`` gestures of the synthetic classes, each drawn exactly like a clip
 of ``stadnet synth`` (:func:`~stadnet_keras.data.synthetic.animate`: the right wrist
@@ -44,16 +44,9 @@ from stadnet_keras.data.synthetic import (
     place_hand,
     render_frames,
 )
-from stadnet_keras.pose.keypoints import (
-    L_ELBOW,
-    L_WRIST,
-    NUM_HAND_JOINTS,
-    R_ELBOW,
-    R_WRIST,
-    PoseSequence,
-    atomic_write_text,
-    write_openpose_dir,
-)
+from stadnet_keras.pose.keypoints import L_ELBOW, L_WRIST, NUM_HAND_JOINTS, R_ELBOW, R_WRIST, PoseSequence
+from stadnet_keras.io import atomic_write_text
+from stadnet_keras.pose.openpose import write_openpose_dir
 from stadnet_keras.spotting import Segment
 
 _GEOMETRY_KEYS = ("head", "elbow_right", "wrist_right", "elbow_left", "wrist_left")

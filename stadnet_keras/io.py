@@ -1,0 +1,106 @@
+"""Atomic writes and JSON reading: the one place every writer of the package goes through.
+
+An output is written to a hidden temporary file beside its destination
+(``.<name>.<random>.tmp<suffix>``, so the writer's format, chosen by suffix, still
+applies) and renamed onto the destination once complete. A reader never sees half a
+file, a crash leaves the previous version in place, and the published file gets the
+usual permissions (0666 less the umask, not ``mkstemp``'s 0600). NumPy and the standard
+library only (no Keras import): models are saved through :func:`atomic_path` by the
+caller's ``model.save``.
+
+Example:
+>>> with atomic_path("out/model.keras") as temporary:   # doctest: +SKIP
+...     model.save(temporary)
+>>> atomic_write_json("out/metrics.json", {"top1": 0.9})  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+_MISSING = object()
+
+
+def publish(temporary, path) -> None:
+    """Give ``temporary`` the usual permissions (0666 minus the umask) and rename it to ``path``."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(temporary, 0o666 & ~umask)
+    os.replace(temporary, path)
+
+
+def temporary_beside(path) -> Path:
+    """Create and return a fresh hidden temporary file beside ``path`` (same suffix)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
+    os.close(handle)
+    return Path(temporary)
+
+
+@contextlib.contextmanager
+def atomic_path(path) -> Iterator[Path]:
+    """A temporary path to write ``path``'s content to; published on success, removed on error.
+
+    Args:
+        path: destination; parent folders are created.
+
+    Yields:
+        The temporary :class:`~pathlib.Path` (it exists, empty; writers may replace it).
+    """
+    path = Path(path)
+    temporary = temporary_beside(path)
+    try:
+        yield temporary
+        publish(temporary, path)
+    finally:
+        if temporary.exists():
+            temporary.unlink()
+
+
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically; returns ``path``."""
+    with atomic_path(path) as temporary:
+        temporary.write_bytes(data)
+    return Path(path)
+
+
+def atomic_write_text(path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns ``path``."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_json(path, document, indent: int | None = 2, sort_keys: bool = False, default=None) -> Path:
+    """Write ``document`` as JSON (and a final newline) to ``path`` atomically; returns ``path``."""
+    text = json.dumps(document, indent=indent, sort_keys=sort_keys, default=default)
+    return atomic_write_text(path, text + "\n")
+
+
+def read_json(path, what: str | None = None, default=_MISSING):
+    """Parse a JSON file, with one-line errors that name the file.
+
+    Args:
+        path: the file.
+        what: what the file is, for the error message (default: its name).
+        default: returned when the file does not exist; without it a missing file is an error.
+
+    Returns:
+        The parsed document.
+    """
+    path = Path(path)
+    what = what or path.name
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        if default is not _MISSING:
+            return default
+        raise ValueError(f"{path}: {what} not found. Received: a missing file") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: {what} is not valid JSON (line {error.lineno}). Received: {error.msg}") from None

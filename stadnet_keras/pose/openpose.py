@@ -1,0 +1,223 @@
+"""OpenPose JSON: reading and writing the per-frame ``<name>_<12-digit frame>_keypoints.json`` files.
+
+The on-disk contract of the OpenPose path: versions 1.0-1.3, BODY_25 or COCO-18 bodies
+(COCO-18 indices are mapped to BODY_25; both share indices 0-7, which is all the upper
+body needs), zero, one or several ``people`` per frame, gaps in the frame numbering. A
+folder is read into a :class:`~stadnet_keras.pose.keypoints.PoseSequence`; with several
+people the person is chosen by :func:`stadnet_keras.pose.tracking.track_person`.
+
+No Keras import in this module.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+
+from stadnet_keras.io import atomic_write_text
+from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.tracking import track_person
+
+#: COCO-18 keypoint index -> BODY_25 index (COCO has no MidHip nor feet).
+COCO18_TO_BODY25 = (0, 1, 2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18)
+
+_FRAME_INDEX = re.compile(r"(\d{12})_keypoints\.json$")
+
+
+# --------------------------------------------------------------------------- OpenPose JSON
+def _parse_flat(values, joints: int, path: str, key: str) -> np.ndarray:
+    if values is None or len(values) == 0:
+        return np.zeros((joints, 3), np.float32)
+    try:
+        array = np.asarray(values, dtype=np.float32)
+    except (TypeError, ValueError):
+        raise ValueError(f"{path}: `{key}` must be a list of numbers. Received: {str(values)[:60]}")
+    if array.ndim != 1 or array.size != joints * 3:
+        raise ValueError(
+            f"{path}: `{key}` must hold {joints * 3} values ({joints} keypoints x 3). "
+            f"Received: {array.size} values"
+        )
+    array = array.reshape(joints, 3)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{path}: `{key}` must hold finite numbers. Received: NaN or inf")
+    return array
+
+
+def parse_openpose_people(document: dict, path: str = "<json>") -> list[dict[str, np.ndarray]]:
+    """The people of one parsed OpenPose frame, each ``{"body": (25,3), "hand_left": (21,3), "hand_right": (21,3)}``.
+
+    Accepts versions 1.0-1.3 (``pose_keypoints`` in 1.0, ``pose_keypoints_2d`` later),
+    BODY_25 (75 values) and COCO-18 (54 values) bodies; empty hand arrays are missing hands.
+    """
+    if not isinstance(document, dict) or "people" not in document:
+        raise ValueError(f"{path}: expected an OpenPose object with a `people` list. Received: {str(document)[:60]}")
+    people = document["people"]
+    if not isinstance(people, list):
+        raise ValueError(f"{path}: `people` must be a list. Received: {type(people).__name__}")
+    result = []
+    for person in people:
+        key = "pose_keypoints_2d" if "pose_keypoints_2d" in person else "pose_keypoints"
+        raw = person.get(key) or []
+        if len(raw) == 18 * 3:
+            coco = _parse_flat(raw, 18, path, key)
+            body = np.zeros((NUM_BODY_JOINTS, 3), np.float32)
+            body[list(COCO18_TO_BODY25)] = coco
+        else:
+            body = _parse_flat(raw, NUM_BODY_JOINTS, path, key)
+        hands = {}
+        for side in ("left", "right"):
+            hand_key = f"hand_{side}_keypoints_2d" if f"hand_{side}_keypoints_2d" in person else f"hand_{side}_keypoints"
+            hands[side] = _parse_flat(person.get(hand_key), NUM_HAND_JOINTS, path, hand_key)
+        result.append({"body": body, "hand_left": hands["left"], "hand_right": hands["right"]})
+    return result
+
+
+def read_openpose_frame(path) -> list[dict[str, np.ndarray]]:
+    """Read one ``*_keypoints.json`` file into a list of people (see :func:`parse_openpose_people`)."""
+    path = str(path)
+    try:
+        with open(path, "r", encoding="utf-8") as handle:
+            document = json.load(handle)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: OpenPose JSON file not found. Received: a missing path")
+    except json.JSONDecodeError as error:
+        raise ValueError(f"{path}: not valid JSON (line {error.lineno}). Received: {error.msg}")
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path}: not valid JSON (not UTF-8 text). Received: {error.reason} at byte {error.start}")
+    return parse_openpose_people(document, path)
+
+
+def list_openpose_frames(directory) -> list[tuple[int, Path]]:
+    """``(frame index, path)`` of every ``*_<12 digits>_keypoints.json`` in a folder, sorted by index."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise ValueError(f"{directory}: expected a folder of OpenPose *_keypoints.json files. Received: no such folder")
+    frames = []
+    for path in directory.iterdir():
+        match = _FRAME_INDEX.search(path.name)
+        if match:
+            frames.append((int(match.group(1)), path))
+    frames.sort()
+    return frames
+
+
+def read_openpose_people(directory) -> tuple[list[list[dict[str, np.ndarray]]], int]:
+    """All people of every frame of an OpenPose folder.
+
+    Returns:
+        ``(frames, first_index)``: ``frames[t]`` is the list of people of frame
+        ``first_index + t`` (an empty list for a gap in the numbering).
+    """
+    listed = list_openpose_frames(directory)
+    if not listed:
+        raise ValueError(f"{directory}: no *_<12-digit frame>_keypoints.json files. Received: an empty folder")
+    first, last = listed[0][0], listed[-1][0]
+    frames: list[list[dict]] = [[] for _ in range(last - first + 1)]
+    for index, path in listed:
+        frames[index - first] = read_openpose_frame(path)
+    return frames, first
+
+
+def read_openpose_dir(
+    directory,
+    fps: float = 30.0,
+    width: int = 0,
+    height: int = 0,
+    person: str | int = "track",
+    start_at_zero: bool = True,
+) -> PoseSequence:
+    """Read a folder of OpenPose JSON frames into a :class:`PoseSequence`.
+
+    Args:
+        directory: folder holding ``<name>_<12-digit frame>_keypoints.json`` files.
+        fps: frame rate of the video the keypoints come from.
+        width: frame width in pixels of that video (0 when unknown).
+        height: frame height in pixels (0 when unknown).
+        person: ``"track"`` follows one person through frames holding several
+            (:func:`stadnet_keras.pose.tracking.track_person`); an integer takes that
+            index in every frame's ``people`` list.
+        start_at_zero: frame ``t`` of the result is file index ``t`` (missing leading
+            files become empty frames), as for a video decoded from its first frame.
+            With ``False`` the sequence starts at the first file found.
+
+    Returns:
+        The sequence; frames without a file, or without people, are all-missing.
+
+    Example:
+    >>> sequence = read_openpose_dir("openpose/clip", fps=25, width=640, height=480)  # doctest: +SKIP
+    """
+    frames, first = read_openpose_people(directory)
+    if start_at_zero and first > 0:
+        frames = [[] for _ in range(first)] + frames
+    if person == "track":
+        chosen = track_person(frames, width=width, height=height)
+    else:
+        index = int(person)
+        empty = {
+            "body": np.zeros((NUM_BODY_JOINTS, 3), np.float32),
+            "hand_left": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
+            "hand_right": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
+        }
+        chosen = [people[index] if len(people) > index else empty for people in frames]
+    return PoseSequence(
+        body=np.stack([p["body"] for p in chosen]),
+        hand_left=np.stack([p["hand_left"] for p in chosen]),
+        hand_right=np.stack([p["hand_right"] for p in chosen]),
+        fps=fps,
+        width=width,
+        height=height,
+        source=str(directory),
+    )
+
+
+def _flat(points: np.ndarray) -> list[float]:
+    return [float(value) for value in np.asarray(points, np.float32).reshape(-1)]
+
+
+def openpose_document(people: Iterable[dict[str, np.ndarray]], version: float = 1.3) -> dict:
+    """An OpenPose JSON object (version 1.3 layout) for a list of people."""
+    return {
+        "version": version,
+        "people": [
+            {
+                "person_id": [-1],
+                "pose_keypoints_2d": _flat(person["body"]),
+                "face_keypoints_2d": [],
+                "hand_left_keypoints_2d": _flat(person["hand_left"]),
+                "hand_right_keypoints_2d": _flat(person["hand_right"]),
+                "pose_keypoints_3d": [],
+                "face_keypoints_3d": [],
+                "hand_left_keypoints_3d": [],
+                "hand_right_keypoints_3d": [],
+            }
+            for person in people
+        ],
+    }
+
+
+def write_openpose_dir(sequence: PoseSequence, directory, name: str) -> list[Path]:
+    """Write one ``<name>_<12-digit frame>_keypoints.json`` per frame (one person each).
+
+    A frame whose body and hands are all missing is written with an empty ``people``
+    list, as OpenPose does. Values are written as float32 decimals, so reading the
+    folder back gives the same arrays exactly. Each file is written atomically.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for frame in range(len(sequence)):
+        person = {
+            "body": sequence.body[frame],
+            "hand_left": sequence.hand_left[frame],
+            "hand_right": sequence.hand_right[frame],
+        }
+        anything = any(np.any(person[key] != 0) for key in person)
+        document = openpose_document([person] if anything else [])
+        path = directory / f"{name}_{frame:012d}_keypoints.json"
+        atomic_write_text(path, json.dumps(document, separators=(",", ":")))
+        paths.append(path)
+    return paths
