@@ -25,7 +25,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q tests
 
 demo: $(STAMP)
-	$(PY) -m stadnet_keras.commands.demo --out demo_output
+	$(VENV)/bin/stadnet demo --out demo_output
 
 DATA ?=
 POSE ?=
@@ -33,10 +33,10 @@ SPLIT ?= paper
 RUN ?= runs
 
 train-chalearn: $(STAMP)
-	$(PY) -m stadnet_keras.commands.paper chalearn --data "$(DATA)" --pose "$(POSE)" --split "$(SPLIT)" --out "$(RUN)/chalearn"
+	$(VENV)/bin/stadnet paper chalearn --data "$(DATA)" --pose "$(POSE)" --split "$(SPLIT)" --out "$(RUN)/chalearn"
 
 train-praxis: $(STAMP)
-	$(PY) -m stadnet_keras.commands.paper praxis --data "$(DATA)" --out "$(RUN)/praxis"
+	$(VENV)/bin/stadnet paper praxis --data "$(DATA)" --out "$(RUN)/praxis"
 
 notebooks: $(STAMP)
 	$(PY) -m pytest -q tests/test_notebooks.py

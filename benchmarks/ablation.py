@@ -36,12 +36,14 @@ def _top1(metrics: dict) -> float:
 def run(demo="demo_output", seeds=(7,), out=None) -> dict:
     from stadnet_keras.cli import main
     from stadnet_keras.data.embed import zero_stream_copy
+    from stadnet_keras.training.run_directory import RunDirectory
 
     demo = Path(demo)
-    fused_run = demo / "train"
+    fused = RunDirectory(demo / "train")
+    fused_run = fused.path
     embeddings = demo / "embeddings.h5"
-    if not (fused_run / "head.keras").exists() or not embeddings.exists():
-        raise SystemExit(f"{demo}: run `make demo` first (needs train/head.keras and embeddings.h5)")
+    if not fused.has_model() or not embeddings.exists():
+        raise SystemExit(f"{demo}: run `make demo` first (needs a trained train/ run and embeddings.h5)")
     out = Path(out or demo / "ablation")
     results = {"fused": [], "pose_only": [], "hands_only": []}
     for seed in seeds:
@@ -51,18 +53,20 @@ def run(demo="demo_output", seeds=(7,), out=None) -> dict:
             else:
                 source = embeddings if zeroed is None else zero_stream_copy(embeddings, out / f"{arm}.h5", zeroed)
                 run_dir = out / f"{arm}_seed{seed}"
-                if not (run_dir / "head.keras").exists():
-                    code = main(["train", "--config", str(fused_run / "config.yaml"), "--run", str(run_dir),
+                if not RunDirectory(run_dir).file(RunDirectory.HEAD).exists():
+                    code = main(["train", "--config", str(fused.config_path()), "--run", str(run_dir),
                                  "--embeddings", str(source), "--set", f"training.seed={seed}",
                                  "--set", "training.verbose=0"])
                     if code:
                         raise SystemExit(f"training {arm} failed")
             results[arm].append(_top1(_evaluate(run_dir, out / f"evaluation_{arm}_seed{seed}")))
-    classes = json.loads((fused_run / "class_names.json").read_text())
+    classes = fused.class_names()
     summary = {arm: {"top1": values, "mean": sum(values) / len(values)} for arm, values in results.items()}
     summary["chance"] = 1.0 / len(classes)
     summary["classes"] = classes
-    (out / "ablation.json").write_text(json.dumps(summary, indent=2))
+    from stadnet_keras.io import atomic_write_json
+
+    atomic_write_json(out / "ablation.json", summary)
     return summary
 
 

@@ -907,13 +907,15 @@ def select(only=None, benchmarks=BENCHMARKS) -> list[Benchmark]:
 
 def resolve_run(stream_run=None) -> Path | None:
     """The trained run for the benchmarks that need one: ``stream_run``, else ``demo_output/train`` if made."""
+    from stadnet_keras.training.run_directory import MODEL_ORDER, RunDirectory
+
     if stream_run:
         path = Path(stream_run)
-        if not (path / "head.keras").is_file():
-            raise ValueError(f"--stream-run {path}: not a training run directory (no head.keras). "
+        if not RunDirectory(path).has_model():
+            raise ValueError(f"--stream-run {path}: not a training run directory (no {', '.join(MODEL_ORDER)}). "
                              f"Received: {path}")
         return path.resolve()
-    return DEFAULT_RUN if (DEFAULT_RUN / "head.keras").is_file() else None
+    return DEFAULT_RUN if RunDirectory(DEFAULT_RUN).has_model() else None
 
 
 def run_suite(only=None, quick: bool = False, out=None, json_path=None, resume: bool = False,

@@ -35,16 +35,17 @@ print(nbu.read_json(smoke.evaluation_dir / "metrics.json")["top1_accuracy"])
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import math
 import os
-import shlex
 import shutil
 import time
 from pathlib import Path
 
 import numpy as np
+
+from stadnet_keras.pipeline import PipelineLayout, Step, plan, run_steps
+from stadnet_keras.training.run_directory import RunDirectory
 
 #: The project checkout (``notebooks/`` and ``runs/`` live here).
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
@@ -213,43 +214,10 @@ def show(figure_or_path, dpi: int = 100):
 # ----------------------------------------------------------------------------- smoke pipeline
 
 
-@dataclasses.dataclass(frozen=True)
-class SmokeRun:
-    """The folders of a smoke (or ``make demo``) pipeline run."""
-
-    work_dir: Path
-
-    @property
-    def synth(self) -> Path:
-        return self.work_dir / "synth"
-
-    @property
-    def features(self) -> Path:
-        return self.work_dir / "features.h5"
-
-    @property
-    def static_dir(self) -> Path:
-        return self.work_dir / "static"
-
-    @property
-    def static_detector(self) -> Path:
-        return self.static_dir / "static_detector.keras"
-
-    @property
-    def embeddings(self) -> Path:
-        return self.work_dir / "embeddings.h5"
-
-    @property
-    def run_dir(self) -> Path:
-        return self.work_dir / "train"
-
-    @property
-    def evaluation_dir(self) -> Path:
-        return self.work_dir / "evaluation"
-
-    def complete(self) -> bool:
-        """True when the run has a trained head and an evaluation."""
-        return (self.run_dir / "head.keras").is_file() and (self.evaluation_dir / "metrics.json").is_file()
+#: The folders of a smoke (or ``make demo``) pipeline run: ``synth``, ``features``,
+#: ``static_dir``, ``static_detector``, ``embeddings``, ``run_dir``, ``evaluation_dir``,
+#: ``complete()`` (the layout of :mod:`stadnet_keras.pipeline`).
+SmokeRun = PipelineLayout
 
 
 def default_work_dir(work_dir=None) -> Path:
@@ -258,38 +226,47 @@ def default_work_dir(work_dir=None) -> Path:
 
 
 def run_command(argv, log=print) -> None:
-    """Run ``stadnet ARGV`` in this process (printed first); raise on a non-zero exit."""
-    from stadnet_keras.cli import main
+    """Run ``stadnet ARGV`` in this process (printed first) through the pipeline's executor.
 
-    log(f"$ stadnet {shlex.join(str(item) for item in argv)}")
-    started = time.perf_counter()
-    code = main([str(item) for item in argv])
-    if code:
-        raise RuntimeError(f"`stadnet {argv[0]}` failed with exit status {code}; see the output above")
-    log(f"  ({time.perf_counter() - started:.0f} s)")
+    Raises:
+        stadnet_keras.pipeline.StepFailed: a non-zero exit (a ``RuntimeError``, one line).
+    """
+    argv = tuple(str(item) for item in argv)
+    run_steps([Step(f"stadnet {argv[0]}", argv, None)], log=log)
 
 
-def smoke_training_overrides(settings: dict | None = None) -> list[str]:
-    """``--set`` arguments of the smoke training (epochs, eager execution)."""
+def smoke_training_settings(settings: dict | None = None) -> list[str]:
+    """``key=value`` settings of the smoke training (epochs, eager execution, quiet)."""
     settings = {**SMOKE_SETTINGS, **(settings or {})}
     values = {"training.pretrain.epochs": settings["pretrain_epochs"], "training.run_eagerly": "true",
               "training.verbose": 0}
     values.update({f"training.phases.{name}": epochs for name, epochs in settings["phases"].items()})
-    overrides = []
-    for key, value in values.items():
-        overrides += ["--set", f"{key}={value}"]
-    return overrides
+    return [f"{key}={value}" for key, value in values.items()]
+
+
+def smoke_plan(work_dir=None, settings: dict | None = None) -> list:
+    """The :func:`stadnet_keras.pipeline.plan` of the smoke run (see :func:`smoke_pipeline`)."""
+    settings = {**SMOKE_SETTINGS, **(settings or {})}
+    synth = {"classes": settings["classes"], "videos-per-class": settings["videos_per_class"],
+             "valid-per-class": settings["valid_per_class"], "test-per-class": settings["test_per_class"],
+             "min-frames": settings["min_frames"], "max-frames": settings["max_frames"], "seed": settings["seed"]}
+    pipeline_settings = [f"prepare.crop_size={settings['size']}", f"prepare.sequence_length={settings['sequence_length']}",
+                         f"static_detector.epochs={settings['static_epochs']}", "static_detector.run_eagerly=true"]
+    return plan(default_work_dir(work_dir).resolve(), config="demo", settings=pipeline_settings, synth=synth,
+                data_format="isogd", train_settings=smoke_training_settings(settings), dataset="chalearn",
+                evaluate_options=["--timing-repeats", "5"], progress=False)
 
 
 def smoke_pipeline(work_dir=None, settings: dict | None = None, log=print) -> SmokeRun:
     """Build (or reuse) the tiny synthetic pipeline run in ``work_dir``.
 
-    Steps (each skipped when its output exists): ``stadnet synth`` (4 classes = 2
-    trajectories x 2 hand shapes) → ``prepare`` (IsoGD format, OpenPose JSON of the set,
-    75 px crops) → ``train-static`` (Inception V3 from scratch, 1 epoch, eager) →
-    ``embed`` → ``train --config demo`` (pre-training + the four phases, few epochs,
-    eager: a handful of steps runs faster without graph tracing) → ``evaluate`` (test
-    split, Table 1 layout).
+    Steps (:func:`smoke_plan`, run by :func:`stadnet_keras.pipeline.run_steps`, each
+    skipped when its done-marker exists): ``stadnet synth`` (4 classes = 2 trajectories x
+    2 hand shapes) → ``prepare`` (IsoGD format, OpenPose JSON of the set, 75 px crops,
+    16 frames) → ``train-static`` (Inception V3 from scratch, 1 epoch, eager) → ``embed``
+    → ``train --config demo`` (pre-training + the four phases, few epochs, eager: a
+    handful of steps runs faster without graph tracing) → ``evaluate`` (test split,
+    Table 1 layout).
 
     Args:
         work_dir: folder of the run (default ``runs/notebooks/smoke``). A ``make demo``
@@ -299,37 +276,16 @@ def smoke_pipeline(work_dir=None, settings: dict | None = None, log=print) -> Sm
 
     Returns:
         :class:`SmokeRun` (paths of every step's output).
+
+    Raises:
+        stadnet_keras.pipeline.StepFailed: a step failed (one line naming it).
     """
-    settings = {**SMOKE_SETTINGS, **(settings or {})}
     smoke = SmokeRun(default_work_dir(work_dir).resolve())
     smoke.work_dir.mkdir(parents=True, exist_ok=True)
     if smoke.complete():
         return smoke
     started = time.perf_counter()
-    if not (smoke.synth / "test_list.txt").is_file():
-        run_command(["synth", "--out", smoke.synth, "--classes", settings["classes"],
-                     "--videos-per-class", settings["videos_per_class"], "--valid-per-class", settings["valid_per_class"],
-                     "--test-per-class", settings["test_per_class"], "--min-frames", settings["min_frames"],
-                     "--max-frames", settings["max_frames"], "--seed", settings["seed"]], log)
-    if not smoke.features.is_file():
-        labels = sorted({line.split()[-1] for line in (smoke.synth / "train_list.txt").read_text().splitlines() if line.strip()},
-                        key=int)
-        run_command(["prepare", "--isogd", smoke.synth, "--pose-root", smoke.synth / "pose",
-                     "--static-labels", smoke.synth / "static_labels", "--classes", ",".join(labels),
-                     "--size", settings["size"], "--sequence-length", settings["sequence_length"],
-                     "--out", smoke.features, "--no-progress"], log)
-    if not smoke.static_detector.is_file():
-        run_command(["train-static", smoke.features, "--out", smoke.static_dir, "--input-size", settings["size"],
-                     "--weights", "none", "--epochs", settings["static_epochs"], "--batch-size", 32, "--run-eagerly"], log)
-    if not smoke.embeddings.is_file():
-        run_command(["embed", smoke.features, "--detector", smoke.static_detector, "--out", smoke.embeddings,
-                     "--no-progress"], log)
-    if not (smoke.run_dir / "head.keras").is_file():
-        run_command(["train", "--config", "demo", "--run", smoke.run_dir, "--embeddings", smoke.embeddings,
-                     "--set", f"data.static_detector={smoke.static_detector}", *smoke_training_overrides(settings)], log)
-    if not (smoke.evaluation_dir / "metrics.json").is_file():
-        run_command(["evaluate", "--run", smoke.run_dir, "--split", "test", "--out", smoke.evaluation_dir,
-                     "--dataset", "chalearn", "--timing-repeats", 5], log)
+    run_steps(smoke_plan(work_dir, settings), log=log)
     log(f"smoke pipeline ready in {smoke.work_dir} ({time.perf_counter() - started:.0f} s)")
     return smoke
 
@@ -361,20 +317,19 @@ def display_names(class_names, synth_dir=None) -> list[str]:
 
 
 def find_run(path) -> Path:
-    """The training run directory at ``path``: ``path`` itself when it holds
-    ``head.keras`` (or checkpoints), else ``path/train`` (``make demo`` layout).
+    """The training run directory at ``path``: ``path`` itself when it holds a trained
+    head, else ``path/train`` (``make demo`` layout); see
+    :meth:`stadnet_keras.training.run_directory.RunDirectory.find`.
 
     Raises:
-        FileNotFoundError: no run there.
+        ValueError: no run there.
     """
-    path = Path(path).expanduser()
-    for candidate in (path, path / "train"):
-        if (candidate / "head.keras").is_file() or (candidate / "checkpoints" / "best.keras").is_file():
-            return candidate
-    raise FileNotFoundError(
-        f"{path}: not a training run (no head.keras or checkpoints/best.keras, here or in train/). "
-        f"Received: {sorted(p.name for p in path.iterdir()) if path.is_dir() else 'no such directory'}"
-    )
+    return RunDirectory.find(path).path
+
+
+def run_class_names(run_dir) -> list[str]:
+    """The dynamic class names of a run (``class_names.json``, through :class:`RunDirectory`)."""
+    return RunDirectory(run_dir).class_names()
 
 
 def find_evaluation(run_dir, split: str = "test") -> Path | None:
@@ -385,7 +340,7 @@ def find_evaluation(run_dir, split: str = "test") -> Path | None:
     outside the run directory, names a run directory of the same name).
     """
     run_dir = Path(run_dir)
-    for candidate in (run_dir / "evaluation" / split, run_dir / "evaluation", run_dir.parent / "evaluation"):
+    for candidate in (RunDirectory(run_dir).evaluation_dir(split), run_dir / "evaluation", run_dir.parent / "evaluation"):
         metrics = read_json(candidate / "metrics.json")
         if not metrics or metrics.get("split") != split:
             continue
@@ -402,7 +357,7 @@ def ensure_evaluation(run_dir, split: str = "test", dataset: str | None = None, 
     found = Path(out) if out and (Path(out) / "metrics.json").is_file() else (None if out else find_evaluation(run_dir, split))
     if found is not None:
         return found
-    out = Path(out) if out else run_dir / "evaluation" / split
+    out = Path(out) if out else RunDirectory(run_dir).evaluation_dir(split)
     argv = ["evaluate", "--run", run_dir, "--split", split, "--out", out, "--timing-repeats", 5]
     if dataset:
         argv += ["--dataset", dataset]
@@ -426,17 +381,9 @@ def read_predictions(path) -> dict:
 
 
 def run_summary(run_dir) -> dict:
-    """Seed, command, commit and the number of epochs of each phase of a run."""
-    run_dir = Path(run_dir)
-    info = read_json(run_dir / "run.json", default={}) or {}
-    phases: dict[str, int] = {}
-    history = run_dir / "history.csv"
-    if history.is_file():
-        with open(history, newline="", encoding="utf-8") as stream:
-            for row in csv.DictReader(stream):
-                phases[row["phase"]] = phases.get(row["phase"], 0) + 1
-    return {"run_dir": str(run_dir), "seed": info.get("seed"), "git_commit": info.get("git_commit"),
-            "command": info.get("command"), "epochs_per_phase": phases}
+    """Seed, version, command, commit and the number of epochs of each phase of a run
+    (:meth:`RunDirectory.describe`)."""
+    return RunDirectory(run_dir).describe()
 
 
 # the stream ablation's copy lives with the embeddings schema it edits

@@ -1,9 +1,10 @@
 """The ``stadnet`` command (also ``python -m stadnet_keras``).
 
-Each sub-command lives beside the code it drives, as a module with two functions:
-``configure_parser(parser)`` adds its arguments and ``run(args) -> int`` does the work.
-The table below names them; modules are imported only when their command runs, so
-``stadnet --help`` and the NumPy-only commands stay fast.
+Every sub-command is a thin module ``stadnet_keras/commands/<name>.py`` with two
+functions: ``configure_parser(parser)`` adds its arguments and ``run(args) -> int`` does
+the work by calling the library (imported inside ``run``, so ``stadnet <cmd> --help``
+never imports TensorFlow). The table below names them; a module is imported only when its
+command runs, so ``stadnet --help`` and the NumPy-only commands stay fast.
 """
 
 from __future__ import annotations
@@ -14,18 +15,20 @@ import sys
 
 #: command -> (module, one-line help)
 COMMANDS = {
-    "extract-pose": ("stadnet_keras.pose.extract", "video(s) -> OpenPose-format JSON per frame (MediaPipe Holistic)"),
-    "synth": ("stadnet_keras.data.synthetic", "write the synthetic IsoGD-format data set"),
-    "prepare": ("stadnet_keras.data.prepare", "videos (+ pose) -> features HDF5 (x_dyn, hand crops)"),
-    "merge": ("stadnet_keras.data.merge", "merge sharded features files"),
-    "train-depth": ("stadnet_keras.depth.train", "train the depth estimators f_n, f_l, f_r"),
-    "train-static": ("stadnet_keras.training.static", "train the static hand gesture detector"),
+    "extract-pose": ("stadnet_keras.commands.extract_pose", "video(s) -> OpenPose-format JSON per frame (MediaPipe Holistic)"),
+    "synth": ("stadnet_keras.commands.synth", "write the synthetic IsoGD-format data set"),
+    "prepare": ("stadnet_keras.commands.prepare", "videos (+ pose) -> features HDF5 (x_dyn, hand crops)"),
+    "merge": ("stadnet_keras.commands.merge", "merge sharded features files"),
+    "train-depth": ("stadnet_keras.commands.train_depth", "train the depth estimators f_n, f_l, f_r"),
+    "train-static": ("stadnet_keras.commands.train_static", "train the static hand gesture detector"),
     "embed": ("stadnet_keras.commands.embed", "features HDF5 -> embeddings HDF5 with a static detector"),
-    "train": ("stadnet_keras.training.cli", "train StaDNet (pre-training, transfer, four phases)"),
-    "evaluate": ("stadnet_keras.evaluation.cli", "metrics, tables and figures of a trained run"),
+    "train": ("stadnet_keras.commands.train", "train StaDNet (pre-training, transfer, four phases)"),
+    "evaluate": ("stadnet_keras.commands.evaluate", "metrics, tables and figures of a trained run"),
     "predict": ("stadnet_keras.commands.predict", "recognise gestures in a video"),
     "stream": ("stadnet_keras.commands.stream", "recognise gestures in a live stream or camera"),
     "bench": ("stadnet_keras.commands.bench", "run the benchmark suite and write benchmarks/results.md"),
+    "demo": ("stadnet_keras.commands.demo", "the whole pipeline end to end on a small synthetic set (make demo)"),
+    "paper": ("stadnet_keras.commands.paper", "the paper's pipeline on IsoGD or Praxis (make train-chalearn / train-praxis)"),
 }
 
 
@@ -43,6 +46,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
+    """``(parser, module)`` of the sub-command ``name``: the parser ``stadnet NAME`` uses.
+
+    Raises:
+        KeyError: not a command of :data:`COMMANDS`.
+        ModuleNotFoundError: its module cannot be imported.
+    """
+    module_name, help_text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(prog=f"stadnet {name}", description=help_text)
+    module.configure_parser(parser)
+    return parser, module
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -51,14 +68,11 @@ def main(argv=None) -> int:
         parser.print_help()
         return 0 if args.command is None and argv[:1] in ([], ["-h"], ["--help"]) else 2
     name = argv[0]
-    module_name, help_text = COMMANDS[name]
     try:
-        module = importlib.import_module(module_name)
+        sub, module = command_parser(name)
     except ModuleNotFoundError as error:
         print(f"stadnet {name}: this command is not available ({error}).", file=sys.stderr)
         return 2
-    sub = argparse.ArgumentParser(prog=f"stadnet {name}", description=help_text)
-    module.configure_parser(sub)
     args = sub.parse_args(argv[1:])
     try:
         return int(module.run(args) or 0)

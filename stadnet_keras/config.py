@@ -1,9 +1,15 @@
-"""Dataclass configs for training StaDNet, loaded from YAML presets.
+"""Dataclass configs of the StaDNet pipeline, loaded from YAML presets.
 
-A config is a tree of dataclasses (`StaDNetConfig` -> `DataConfig`, `ModelConfig`,
-`TrainingConfig` -> `PretrainConfig`, `PhaseEpochsConfig`, `CheckpointConfig`). Presets
-live in `stadnet_keras/configs/<name>.yaml` (`chalearn`, `praxis`, `demo`); any YAML file
-with the same keys works too. Values can be overridden with dotted keys
+A config is a tree of dataclasses (`StaDNetConfig` -> `PreparationConfig`,
+`StaticDetectorConfig`, `DepthConfig`, `DataConfig`, `ModelConfig`, `TrainingConfig` ->
+`PretrainConfig`, `PhaseEpochsConfig`, `CheckpointConfig`). One document states the whole
+pipeline once: `prepare` (crop size, frames per clip, layout, backend, workers) is read by
+`stadnet prepare`, `static_detector` by `train-static` and `embed`, `depth` by `prepare`,
+`predict` and `stream`, and `data` / `model` / `training` by `stadnet train`. Every one of
+those commands takes `--config PRESET_OR_FILE` and `--set key=value`; an option given
+explicitly on the command line wins over the config. Presets live in
+`stadnet_keras/configs/<name>.yaml` (`chalearn`, `praxis`, `demo`); any YAML file with the
+same keys works too. Values can be overridden with dotted keys
 (`training.phases.head=5`), each value read as YAML (`[8, 8]`, `true`, `null`, `1e-3`) and
 converted to the field's type. Unknown keys and wrong types raise `ValueError` naming the
 key and listing the valid ones.
@@ -30,6 +36,67 @@ CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 PRESETS = ("chalearn", "praxis", "demo")
 STRATEGIES = ("default", "mirrored", "multi_worker")
 CELLS = ("lstm", "gru")
+LAYOUTS = ("paper", "released")
+
+
+@dataclass
+class PreparationConfig:
+    """How `stadnet prepare` turns videos into a features file (DESIGN §4, §6.2).
+
+    Args:
+        crop_size: side `S` of the square hand crops, pixels (>= 75, Inception V3's
+            minimum). The static detector takes crops of this size unless
+            `static_detector.input_size` says otherwise.
+        sequence_length: frames per clip `T` (symmetric pad / trim).
+        layout: 97-d layout of the pose vectors: `paper` or `released`.
+        backend: pose backend when a video has no OpenPose JSON (`mediapipe`); also the
+            default of `stadnet predict --backend` and `stadnet stream --backend`.
+        min_frames: shorter videos fail with `too_short`.
+        workers: worker processes of `stadnet prepare`.
+    """
+
+    crop_size: int = 224
+    sequence_length: int = 40
+    layout: str = "paper"
+    backend: str = "mediapipe"
+    min_frames: int = 5
+    workers: int = 1
+
+
+@dataclass
+class StaticDetectorConfig:
+    """The static hand gesture detector: `stadnet train-static` and `stadnet embed`.
+
+    Args:
+        input_size: crop side the detector takes (`null`: the crop size of its training
+            data, i.e. a features file's `S`, else `prepare.crop_size`). A features file
+            whose crops differ is an error, never a silent resize.
+        weights: initial Inception V3 weights: `imagenet`, `none` (random) or a path.
+        epochs: training epochs (0: save the initial detector untrained).
+        batch_size: crops per training batch.
+        learning_rate: Adam learning rate.
+        run_eagerly: no graph tracing (debugging, a few tiny steps).
+        embed_batch_size: frames per detector call in `stadnet embed`.
+    """
+
+    input_size: Optional[int] = None
+    weights: Optional[str] = "imagenet"
+    epochs: int = 10
+    batch_size: int = 32
+    learning_rate: float = 1e-4
+    run_eagerly: bool = False
+    embed_batch_size: int = 64
+
+
+@dataclass
+class DepthConfig:
+    """The depth estimators f_n, f_l, f_r (§5.1.3, §5.2.2).
+
+    Args:
+        weights: folder of trained estimators (`null`: the shipped `weights/depth`).
+    """
+
+    weights: Optional[str] = None
 
 
 @dataclass
@@ -176,9 +243,12 @@ class TrainingConfig:
 
 @dataclass
 class StaDNetConfig:
-    """The whole training configuration (one YAML document)."""
+    """The whole pipeline configuration (one YAML document)."""
 
     name: str = "custom"
+    prepare: PreparationConfig = field(default_factory=PreparationConfig)
+    static_detector: StaticDetectorConfig = field(default_factory=StaticDetectorConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     training: TrainingConfig = field(default_factory=TrainingConfig)
@@ -327,11 +397,42 @@ def _validate(config: StaDNetConfig) -> StaDNetConfig:
         )
     if training.batch_size < 1:
         raise ValueError(f"config key 'training.batch_size' must be >= 1. Received: {training.batch_size}")
+    _validate_pipeline(config)
     if not 0.0 <= config.data.validation_fraction < 1.0:
         raise ValueError(
             f"config key 'data.validation_fraction' must be in [0, 1). Received: {config.data.validation_fraction}"
         )
     return config
+
+
+def _validate_pipeline(config: StaDNetConfig) -> None:
+    """Ranges of the `prepare` and `static_detector` sections."""
+    prepare, detector = config.prepare, config.static_detector
+    if prepare.crop_size < 75:
+        raise ValueError(f"config key 'prepare.crop_size' must be >= 75 (Inception V3). Received: {prepare.crop_size}")
+    if detector.input_size is not None and detector.input_size < 75:
+        raise ValueError(
+            f"config key 'static_detector.input_size' must be >= 75 (Inception V3) or null. Received: {detector.input_size}"
+        )
+    if prepare.layout not in LAYOUTS:
+        raise ValueError(f"config key 'prepare.layout' must be one of {', '.join(LAYOUTS)}. Received: {prepare.layout!r}")
+    for key, value, minimum in (
+        ("prepare.sequence_length", prepare.sequence_length, 1),
+        ("prepare.min_frames", prepare.min_frames, 1),
+        ("prepare.workers", prepare.workers, 1),
+        ("static_detector.epochs", detector.epochs, 0),
+        ("static_detector.batch_size", detector.batch_size, 1),
+        ("static_detector.embed_batch_size", detector.embed_batch_size, 1),
+    ):
+        if value < minimum:
+            raise ValueError(f"config key {key!r} must be >= {minimum}. Received: {value}")
+    if not detector.learning_rate > 0:
+        raise ValueError(f"config key 'static_detector.learning_rate' must be > 0. Received: {detector.learning_rate}")
+
+
+def detector_weights(value):
+    """`static_detector.weights` / `--weights` as `build_static_detector` takes it (`none` -> None)."""
+    return None if value is None or str(value).lower() == "none" else str(value)
 
 
 def config_from_dict(mapping: dict) -> StaDNetConfig:
@@ -391,7 +492,8 @@ def load_config(name_or_path="demo", overrides=None) -> StaDNetConfig:
     """Load a preset (by name) or a YAML file, then apply `key=value` overrides.
 
     Args:
-        name_or_path: `chalearn`, `praxis`, `demo`, or a path to a YAML file.
+        name_or_path: `chalearn`, `praxis`, `demo`, a path to a YAML file, or None for
+            the dataclass defaults (what a command uses without `--config`).
         overrides: iterable of `"dotted.key=value"` strings (values read as YAML) or
             `(key, value)` pairs.
 
@@ -403,6 +505,8 @@ def load_config(name_or_path="demo", overrides=None) -> StaDNetConfig:
     config = load_config("chalearn", ["training.batch_size=16"])
     ```
     """
+    if name_or_path is None:
+        return config_from_dict(apply_overrides({}, overrides))
     path = preset_path(name_or_path)
     try:
         mapping = yaml.safe_load(path.read_text()) or {}

@@ -55,6 +55,7 @@ def load_runner():
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``stadnet bench`` (those of ``benchmarks/run_all.py``)."""
     try:
         runner = load_runner()
     except FileNotFoundError as error:
@@ -75,6 +76,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> int:
+    """Runs the benchmark suite; returns the exit status."""
     error = getattr(args, "_runner_error", None)
     if error:
         raise FileNotFoundError(error)
@@ -89,8 +91,3 @@ def run(args) -> int:
             words.append(f"--{option.replace('_', '-')} {value}")
     return runner.run_from_args(args, command=" ".join(words))
 
-
-if __name__ == "__main__":
-    parser = argparse.ArgumentParser(prog="stadnet bench", description=__doc__.splitlines()[0])
-    configure_parser(parser)
-    raise SystemExit(run(parser.parse_args()))

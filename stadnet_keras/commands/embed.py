@@ -1,13 +1,21 @@
 """``stadnet embed``: features HDF5 -> embeddings HDF5 with a static detector.
 
 Loads the detector (the models stage) and hands it to
-:func:`stadnet_keras.data.embed.embed_features`, which writes the embeddings file.
+:func:`stadnet_keras.data.embed.embed_features`, which writes the embeddings file. The
+frames per detector call come from the pipeline config (``static_detector.embed_batch_size``)
+unless ``--batch-size`` is given. A detector whose input side differs from the file's
+crops is an error before any work, naming both sizes.
+
+Example:
+    ``stadnet embed features.h5 --detector static/static_detector.keras --out embeddings.h5``
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+from stadnet_keras.commands.options import add_config_options, check_crop_size, features_crop_size, given_or, load_command_config
 
 
 def configure_parser(parser: argparse.ArgumentParser):
@@ -16,9 +24,11 @@ def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--detector", type=Path, required=True, metavar="PATH",
                         help="static detector .keras file (from `stadnet train-static`)")
     parser.add_argument("--out", type=Path, required=True, metavar="EMB.h5", help="embeddings HDF5 to write")
-    parser.add_argument("--batch-size", type=int, default=64, help="frames per detector call (default: 64)")
+    parser.add_argument("--batch-size", type=int, default=None,
+                        help="frames per detector call (default: static_detector.embed_batch_size, 64)")
     parser.add_argument("--overwrite", action="store_true", help="recompute even if the output exists")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_options(parser)
 
 
 def run(args) -> int:
@@ -28,16 +38,21 @@ def run(args) -> int:
     from stadnet_keras.data.embed import embed_features
     from stadnet_keras.models.static_detector import static_class_names
 
+    config = load_command_config(args)
     if not Path(args.detector).exists():
         raise FileNotFoundError(f"{args.detector}: static detector file not found")
+    crop_size = features_crop_size(args.features)
     detector = keras.saving.load_model(str(args.detector), safe_mode=True)
+    check_crop_size(crop_size, str(args.features), int(detector.input_shape[1]), f"the detector {args.detector}",
+                    f"train a detector on these crops (`stadnet train-static {args.features} --out DIR` takes "
+                    f"the file's size) or prepare the features again with --size {int(detector.input_shape[1])}")
     result = embed_features(
         args.features,
         detector,
         args.out,
         static_class_names=static_class_names(detector),
         detector_label=str(Path(args.detector).resolve()),
-        batch_size=args.batch_size,
+        batch_size=given_or(args.batch_size, config.static_detector.embed_batch_size),
         overwrite=args.overwrite,
         progress=not args.no_progress,
     )

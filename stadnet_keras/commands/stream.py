@@ -14,8 +14,14 @@ results written as soon as they come out:
 - at the end (end of the file, or Ctrl-C on a camera), the latency summary: per-frame
   processing time and end-of-gesture-to-report delay.
 
-``--pose-dir DIR`` gives OpenPose JSON per frame for a video (instead of running MediaPipe
-Holistic), e.g. the output of real OpenPose or of ``stadnet extract-pose``.
+The pose backend and the depth weights come from the pipeline config (``prepare.backend``,
+``depth.weights``; ``--config``, ``--set``) unless given as options; with ``--config`` /
+``--set``, a config whose crop size differs from the run's detector is an error.
+
+``--pose-dir DIR`` gives the video's pose from another tool instead of running MediaPipe
+Holistic: OpenPose JSON per frame (real OpenPose or ``stadnet extract-pose``), MMPose
+COCO-WholeBody JSON, MediaPipe landmark JSON or a ``.pose`` file (``--pose-format``,
+detected by default; :mod:`stadnet_keras.pose.formats`).
 
 Spotting frame counts (``--start-frames``, ``--stop-frames``, ``--min-length``,
 ``--max-length``) and the smoothing are given for 10 fps; unless set on the command line
@@ -36,6 +42,15 @@ import os
 import sys
 from pathlib import Path
 
+from stadnet_keras.commands.options import (
+    add_config_options,
+    add_pose_format_option,
+    check_run_crop_size,
+    depth_estimators,
+    given_or,
+    load_command_config,
+)
+
 SPOTTING_OPTIONS = (
     ("start_threshold", float, "smoothed energy that opens a gesture, normalised px/s"),
     ("stop_threshold", float, "smoothed energy below which a gesture ends (hysteresis: <= start)"),
@@ -55,17 +70,23 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run", required=True, help="training run directory (head.keras, static_detector.keras, ...)")
     parser.add_argument("--render", default=None, help="write an overlay video (.webm plays in browsers; .mp4 / .avi also work)")
     parser.add_argument("--jsonl", default=None, help="write frame and gesture records as JSON lines")
-    parser.add_argument("--pose-dir", default=None, help="OpenPose JSON per frame of the video (else MediaPipe Holistic runs)")
-    parser.add_argument("--backend", default="mediapipe", help="pose backend when --pose-dir is not given (default mediapipe)")
+    parser.add_argument("--pose-dir", default=None,
+                        help="the video's pose from another tool: OpenPose JSON folder, MMPose or MediaPipe JSON, .pose file "
+                             "(else MediaPipe Holistic runs)")
+    add_pose_format_option(parser)
+    parser.add_argument("--backend", default=None,
+                        help="pose backend when --pose-dir is not given (default: prepare.backend, mediapipe)")
     parser.add_argument("--fps", type=float, default=None, help="frame rate (default: the source's; 30 for a camera that reports none)")
     parser.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
     parser.add_argument("--top-k", type=int, default=3, help="dynamic gestures listed per event (default 3)")
-    parser.add_argument("--depth-weights", default=None, help="depth estimator folder (default: shipped weights/depth)")
+    parser.add_argument("--depth-weights", default=None,
+                        help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
     parser.add_argument("--no-frames", action="store_true", help="leave the per-frame records out of the JSONL")
     group = parser.add_argument_group("gesture spotting (frame counts for 10 fps, scaled to the source's rate unless given)")
     for name, kind, text in SPOTTING_OPTIONS:
         group.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None,
                            help=f"{text} (default {getattr(defaults, name)})")
+    add_config_options(parser)
 
 
 # --------------------------------------------------------------------------- sources
@@ -134,12 +155,12 @@ def _frames(capture, first, max_frames):
         frame = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB) if ok else None
 
 
-def _openpose_keypoints(pose_dir, fps, width, height):
-    from stadnet_keras.pose.openpose import read_openpose_dir
+def _openpose_keypoints(pose_dir, fps, width, height, pose_format="auto"):
+    from stadnet_keras.pose.formats import read_pose
 
-    if not Path(pose_dir).is_dir():
-        raise ValueError(f"{pose_dir}: --pose-dir must be a folder of OpenPose JSON files. Received: no such folder")
-    sequence = read_openpose_dir(pose_dir, fps=fps, width=width, height=height)
+    if not Path(pose_dir).exists():
+        raise ValueError(f"{pose_dir}: --pose-dir must be this video's pose (a folder or a file). Received: no such path")
+    sequence = read_pose(pose_dir, format=pose_format, fps=fps, width=width, height=height)
     if sequence.height and sequence.height != height:
         raise ValueError(f"{pose_dir}: the pose is for frames of {sequence.height} rows, the video has {height}. Received: {sequence.height}")
     return [
@@ -222,6 +243,8 @@ def run(args) -> int:
 
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1. Received: {args.max_frames}")
+    config = load_command_config(args)
+    backend_name = given_or(args.backend, config.prepare.backend)
     capture, is_camera, name = open_source(args.source)
     recognizer = jsonl = sink = None
     finished = interrupted = False
@@ -229,20 +252,16 @@ def run(args) -> int:
         fps = _source_fps(capture, args.fps, is_camera)
         first = _read_first(capture, name)
         height, width = first.shape[:2]
-        keypoints = _openpose_keypoints(args.pose_dir, fps, width, height) if args.pose_dir else None
+        keypoints = _openpose_keypoints(args.pose_dir, fps, width, height, args.pose_format) if args.pose_dir else None
         spotting = spotting_from_args(args, fps)
-        depth = None
-        if args.depth_weights:
-            from stadnet_keras.depth.estimators import load_depth_estimators
-
-            depth = load_depth_estimators(args.depth_weights)
         recognizer = StreamRecognizer.from_run(
             args.run, fps=fps, frame_height=height, spotting=spotting,
-            backend=None if keypoints is not None else args.backend, depth_estimators=depth,
+            backend=None if keypoints is not None else backend_name, depth_estimators=depth_estimators(args, config),
             top_k=args.top_k, keep_images=args.render is not None,
         )
+        check_run_crop_size(args, config, recognizer.image_size, args.run)
         print(f"stream: {name}, {width}x{height} at {fps:g} fps, pose from "
-              f"{'OpenPose JSON ' + str(args.pose_dir) if keypoints is not None else args.backend}; {spotting}",
+              f"{'pose file(s) ' + str(args.pose_dir) if keypoints is not None else backend_name}; {spotting}",
               file=sys.stderr)
         jsonl = _AtomicText(args.jsonl) if args.jsonl else None
         sink = VideoWriter(args.render, fps) if args.render else None

@@ -6,6 +6,23 @@
 # "approximately 2,700" transfer epochs in total, without the phase boundaries or the size
 # of an epoch. Change them with --set training.phases.head=N etc.
 name: chalearn
+prepare:                    # `stadnet prepare` (also read by train-static, embed, predict, stream)
+  crop_size: 224            # S: the released code's 224 x 224 hand crops (the paper does not state it)
+  sequence_length: 40       # T, frames per clip (paper §6.2)
+  layout: paper             # 97-d pose vector as in the paper's text (released: the authors' code)
+  backend: mediapipe        # ours: MediaPipe Holistic when a video has no OpenPose JSON (the paper used OpenPose)
+  min_frames: 5             # ours: shorter videos are listed as too_short
+  workers: 4                # ours: preparation processes
+static_detector:            # `stadnet train-static` and `stadnet embed`
+  input_size: null          # null = prepare.crop_size (the detector takes the crops prepare cuts)
+  weights: imagenet         # the paper fine-tunes an ImageNet Inception V3 (§4)
+  epochs: 10                # ours: OpenSign's fine-tuning schedule is not given
+  batch_size: 32            # ours
+  learning_rate: 1.0e-4     # ours
+  run_eagerly: false        # debugging only
+  embed_batch_size: 64      # ours: frames per detector call in `stadnet embed`
+depth:
+  weights: null             # null = the shipped weights/depth (trained on generated poses, weights/depth/README.md)
 data:
   embeddings: null          # embeddings HDF5 from `stadnet embed` (or --embeddings)
   features: null
@@ -15,7 +32,7 @@ data:
   validation_fraction: 0.2  # pre-training validation split (paper: 0.2)
   shuffle_buffer: 2048
 model:
-  sequence_length: 40       # T (paper §6.2)
+  sequence_length: null     # null = T of the embeddings file (prepare.sequence_length, stated once)
   embedding_dim: 1024       # static detector embedding per hand
   pose_dim: 129             # x_dyn
   pose_units: 256

@@ -2,6 +2,23 @@
 # laptop CPU in about a minute. Never a reproduction of the paper.
 # sequence_length, embedding_dim and pose_dim are null: taken from the embeddings file.
 name: demo
+prepare:
+  crop_size: 75             # ours: Inception V3's smallest input keeps the CPU demo short (paper: 224)
+  sequence_length: 40       # T (paper §6.2)
+  layout: paper
+  backend: mediapipe        # unused by the demo: the synthetic set ships its OpenPose JSON
+  min_frames: 5
+  workers: 1
+static_detector:
+  input_size: null          # null = prepare.crop_size
+  weights: none             # ours: from scratch on the synthetic crops (no download)
+  epochs: 4                 # ours: 6 gave no better end result and 1.5 min more
+  batch_size: 32
+  learning_rate: 1.0e-4
+  run_eagerly: false
+  embed_batch_size: 64
+depth:
+  weights: null             # null = the shipped weights/depth
 data:
   embeddings: null
   features: null

@@ -8,6 +8,23 @@
 # from a trained head of the same widths use --set training.init_from=RUN/head.keras and
 # give the earlier phases epochs.
 name: praxis
+prepare:
+  crop_size: 224            # S: as for ChaLearn (the released code's 224 x 224)
+  sequence_length: 40       # T (paper §6.2)
+  layout: paper
+  backend: mediapipe        # ours: MediaPipe Holistic when a video has no OpenPose JSON
+  min_frames: 5             # ours
+  workers: 4                # ours
+static_detector:
+  input_size: null          # null = prepare.crop_size
+  weights: imagenet         # the paper fine-tunes an ImageNet Inception V3 (§4)
+  epochs: 10                # ours
+  batch_size: 32            # ours
+  learning_rate: 1.0e-4     # ours
+  run_eagerly: false
+  embed_batch_size: 64      # ours
+depth:
+  weights: null             # null = the shipped weights/depth
 data:
   embeddings: null
   features: null
@@ -17,7 +34,7 @@ data:
   validation_fraction: 0.2
   shuffle_buffer: 1024
 model:
-  sequence_length: 40
+  sequence_length: null     # null = T of the embeddings file (prepare.sequence_length, stated once)
   embedding_dim: 1024
   pose_dim: 129
   pose_units: 64

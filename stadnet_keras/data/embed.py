@@ -7,13 +7,19 @@ probabilities. Output datasets:
 - ``left_embedding``, ``right_embedding`` ``(N, T, E) float16``;
 - ``static_left``, ``static_right`` ``(N, T, n_static) float16`` probabilities;
 - copies of ``pose``, ``label``, ``length``, ``video``, ``split``, ``hand_present``,
-  ``fps`` (those present in the source) and of the per-frame static *labels* when the
-  source has them, renamed ``static_left_label`` / ``static_right_label`` (the names
-  ``static_left`` / ``static_right`` hold probabilities here);
-- the source attributes, with ``kind = "embeddings"`` and ``static_class_names`` (JSON
-  list) naming the detector's probability columns (the source's names, which the
-  copied labels index, move to ``static_label_class_names``), plus ``embedding_dim``,
-  ``num_static``, ``detector`` (path), ``source_features``, ``done``, ``complete``.
+  ``fps`` and of the per-frame static *labels* when the source has them, renamed
+  ``static_left_label`` / ``static_right_label`` (the names ``static_left`` /
+  ``static_right`` hold probabilities here);
+- the attributes of :func:`stadnet_keras.data.hdf5.embeddings_writer`, the one writer
+  of the schema: the features file's (``T``, ``S``, ``layout``, class names, pose
+  statistics and provenance: ``dataset``, ``synthetic``, ``split_scheme``,
+  ``crop_size``), ``static_class_names`` naming the detector's probability columns (the
+  source's names, which the copied labels index, move to ``static_label_class_names``),
+  ``embedding_dim``, ``num_static``, the provenance ``detector`` (path) and
+  ``source_features``, and ``done`` / ``complete``.
+
+A features file without provenance attributes (written before ``format_version`` 2) is
+refused with a one-line error asking to re-run ``stadnet prepare``.
 
 **Absent hands.** A frame whose ``hand_present`` flag is 0, or whose crop is all zero,
 gets a zero embedding and zero probabilities. The full model (``build_stadnet``) does
@@ -37,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stadnet_keras.data.hdf5 import SampleFile, embeddings_writer, partial_path
 from stadnet_keras.io import atomic_path
 
 #: datasets copied verbatim from the features file (when present)
@@ -115,16 +122,13 @@ def embed_frames(detector, images, present=None, batch_size=64):
 
 
 def _validate_features(source, path):
-    for name in ("left", "right", "pose"):
-        if name not in source:
-            raise ValueError(f"{path}: not a features file, dataset {name!r} is missing. Received: {sorted(source)}")
     left, right = source["left"], source["right"]
     if left.ndim != 5 or left.shape != right.shape or left.shape[-1] != 3:
         raise ValueError(
             f"{path}: 'left' and 'right' must both be (N, T, S, S, 3). "
             f"Received: left {left.shape}, right {right.shape}"
         )
-    if "hand_present" in source and source["hand_present"].shape != left.shape[:2] + (2,):
+    if source["hand_present"].shape != left.shape[:2] + (2,):
         raise ValueError(
             f"{path}: 'hand_present' must be (N, T, 2) = {left.shape[:2] + (2,)}. "
             f"Received: {source['hand_present'].shape}"
@@ -132,63 +136,22 @@ def _validate_features(source, path):
     return left.shape[0], left.shape[1], left.shape[2]
 
 
-def _create_output(partial_path, source, features_path, class_names, detector_label, count, steps, dims):
-    import h5py
-
-    embedding_dim, num_static = dims
-    target = h5py.File(partial_path, "w")
-    for key, value in source.attrs.items():
-        target.attrs[key] = value
-    for name in ("left_embedding", "right_embedding"):
-        target.create_dataset(
-            name, shape=(count, steps, embedding_dim), dtype="float16", chunks=(1, steps, embedding_dim), fillvalue=0
-        )
-    for name in ("static_left", "static_right"):
-        target.create_dataset(
-            name, shape=(count, steps, num_static), dtype="float16", chunks=(1, steps, num_static), fillvalue=0
-        )
-    for name in COPIED_DATASETS:
-        if name in source:
-            source.copy(source[name], target, name=name)
+def _embed_block(detector, source, start, stop, steps, size, batch_size):
+    """The embeddings-file fields of samples ``start:stop`` and the (embedded, absent) frame counts."""
+    block = {name: (source[name].asstr() if source[name].dtype.kind == "O" else source[name])[start:stop]
+             for name in COPIED_DATASETS}
     for name, new_name in RENAMED_DATASETS.items():
         if name in source:
-            source.copy(source[name], target, name=new_name)
-    if any(name in source for name in RENAMED_DATASETS) and "static_class_names" in source.attrs:
-        target.attrs["static_label_class_names"] = source.attrs["static_class_names"]
-    target.attrs["kind"] = "embeddings"
-    target.attrs["static_class_names"] = json.dumps(list(class_names))
-    target.attrs["embedding_dim"] = embedding_dim
-    target.attrs["num_static"] = num_static
-    target.attrs["detector"] = detector_label
-    target.attrs["source_features"] = str(Path(features_path).resolve())
-    target.attrs["done"] = 0
-    target.attrs["complete"] = False
-    target.flush()
-    return target
-
-
-def _open_partial(partial_path, features_path, count, steps, dims):
-    import h5py
-
-    target = h5py.File(partial_path, "r+")
-    recorded_source = target.attrs.get("source_features")
-    if recorded_source is not None and str(recorded_source) != str(Path(features_path).resolve()):
-        target.close()
-        raise ValueError(
-            f"{partial_path}: this unfinished file was started from another features file; delete it "
-            f"or pass --overwrite. Received: source_features={recorded_source!r}"
-        )
-    expected = (count, steps, dims[0])
-    found = target["left_embedding"].shape if "left_embedding" in target else None
-    static_found = target["static_left"].shape[-1] if "static_left" in target else None
-    if found != expected or static_found != dims[1] or "done" not in target.attrs:
-        target.close()
-        raise ValueError(
-            f"{partial_path}: this unfinished file does not match the features and detector "
-            f"(expected left_embedding {expected}, {dims[1]} static classes); delete it or pass "
-            f"--overwrite. Received: left_embedding {found}, {static_found} static classes"
-        )
-    return target
+            block[new_name] = source[name][start:stop]
+    number, embedded = stop - start, 0
+    for column, side in enumerate(("left", "right")):
+        flat = source[side][start:stop].reshape(number * steps, size, size, 3)
+        present = block["hand_present"][:, :, column].reshape(-1)
+        embeddings, probabilities = embed_frames(detector, flat, present, batch_size)
+        embedded += int(frames_to_embed(flat, present).sum())
+        block[f"{side}_embedding"] = embeddings.reshape(number, steps, -1).astype("float16")
+        block[f"static_{side}"] = probabilities.reshape(number, steps, -1).astype("float16")
+    return block, embedded, 2 * number * steps - embedded
 
 
 def embed_features(
@@ -205,6 +168,11 @@ def embed_features(
 ):
     """Writes the embeddings file of a features file (resumable; see the module docs).
 
+    The file is written by :func:`stadnet_keras.data.hdf5.embeddings_writer` (the one
+    writer of the embeddings schema), resumable: ``OUT.partial`` holds the finished
+    chunks, and a rerun continues it when it was started from the same features file and
+    detector.
+
     Args:
         features_path: features HDF5 (``left``, ``right``, ``pose``, … see DESIGN §7).
         detector: a loaded static detector model (``stadnet embed`` loads the
@@ -219,12 +187,18 @@ def embed_features(
         progress: show a tqdm progress bar.
         static_class_names: names of the detector's static classes, stored in the file
             (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
-        detector_label: how the file names the detector (default: its model name).
+        detector_label: how the file names the detector, its ``detector`` provenance
+            attribute (default: its model name; ``stadnet embed`` gives the file's path).
 
     Returns:
         dict with ``path`` (``out_path``, or the partial file when stopped early),
         ``complete``, ``done``, ``samples``, ``frames_embedded``, ``frames_absent``
         (counts for this call).
+
+    Raises:
+        ValueError: the features file fails :func:`~stadnet_keras.data.hdf5.check_file`
+            (e.g. an older format without provenance), its crops do not fit the detector,
+            or a partial file was started from other inputs.
 
     Example:
     ```python
@@ -232,21 +206,19 @@ def embed_features(
     embed_features("features.h5", detector, "embeddings.h5")
     ```
     """
-    import h5py
     from tqdm.auto import tqdm
 
     features_path = Path(features_path)
     out_path = Path(out_path)
-    partial_path = out_path.with_name(out_path.name + ".partial")
     if not features_path.exists():
         raise FileNotFoundError(f"{features_path}: features file not found")
     if out_path.exists() and not overwrite:
-        with h5py.File(out_path, "r") as finished:
-            count = finished["left_embedding"].shape[0]
+        with SampleFile(out_path) as finished:
+            count = len(finished)
         return {"path": out_path, "complete": True, "done": count, "samples": count,
                 "frames_embedded": 0, "frames_absent": 0}
-    if overwrite and partial_path.exists():
-        partial_path.unlink()
+    if overwrite and partial_path(out_path).exists():
+        partial_path(out_path).unlink()
 
     if isinstance(detector, (str, os.PathLike)):
         raise ValueError(
@@ -261,56 +233,39 @@ def embed_features(
         raise ValueError(f"`batch_size` must be at least 1. Received: batch_size={batch_size}")
 
     frames_embedded = frames_absent = 0
-    with h5py.File(features_path, "r") as source:
+    with SampleFile(features_path, kind="features") as features:
+        source = features.handle
         count, steps, size = _validate_features(source, features_path)
         if size != detector_size:
             raise ValueError(
                 f"{features_path}: crops are {size}×{size} but the detector expects "
                 f"{detector_size}×{detector_size}. Received: S={size}"
             )
-        dims = (embedding_dim, num_static)
-        if partial_path.exists():
-            target = _open_partial(partial_path, features_path, count, steps, dims)
-        else:
-            target = _create_output(partial_path, source, features_path, static_class_names, detector_label, count, steps, dims)
+        writer = embeddings_writer(
+            out_path, count, features.attrs, embedding_dim, num_static, static_class_names=static_class_names,
+            detector=detector_label, source_features=str(features_path.resolve()),
+            static_labels=all(name in source for name in RENAMED_DATASETS), resumable=True,
+        )
         chunk = int(samples_per_chunk or max(1, math.ceil(2 * batch_size / steps)))
+        done = start_done = writer.done
         try:
-            done = int(target.attrs["done"])
-            start_done = done
             bar = tqdm(total=count, initial=done, unit="video", desc="embed", disable=not progress)
-            while done < count:
-                if stop_after is not None and done - start_done >= stop_after:
-                    break
+            while done < count and (stop_after is None or done - start_done < stop_after):
                 end = min(count, done + chunk)
-                number = end - done
-                for side in ("left", "right"):
-                    images = source[side][done:end]
-                    if "hand_present" in source:
-                        present = source["hand_present"][done:end, :, 0 if side == "left" else 1]
-                    else:
-                        present = None
-                    flat = images.reshape(number * steps, size, size, 3)
-                    flat_present = None if present is None else present.reshape(-1)
-                    embeddings, probabilities = embed_frames(detector, flat, flat_present, batch_size)
-                    embedded = int(frames_to_embed(flat, flat_present).sum())
-                    frames_embedded += embedded
-                    frames_absent += len(flat) - embedded
-                    target[f"{side}_embedding"][done:end] = embeddings.reshape(number, steps, -1).astype("float16")
-                    target[f"static_{side}"][done:end] = probabilities.reshape(number, steps, -1).astype("float16")
+                block, embedded, absent = _embed_block(detector, source, done, end, steps, size, batch_size)
+                writer.write_block(done, **block)
+                frames_embedded += embedded
+                frames_absent += absent
+                bar.update(end - done)
                 done = end
-                target.attrs["done"] = done
-                target.flush()
-                bar.update(number)
             bar.close()
-            complete = done >= count
-            if complete:
-                target.attrs["complete"] = True
-        finally:
-            target.close()
-    if complete:
-        os.replace(partial_path, out_path)
+        except BaseException:
+            writer.abort()  # keeps OUT.partial: rerunning continues from `done`
+            raise
+    complete = done >= count
+    path = writer.close(pose_statistics=False) if complete else writer.suspend()
     return {
-        "path": out_path if complete else partial_path,
+        "path": path,
         "complete": complete,
         "done": done,
         "samples": count,

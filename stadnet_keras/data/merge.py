@@ -15,7 +15,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 from typing import Sequence
 
@@ -111,18 +110,3 @@ def merge_files(inputs: Sequence, out, compression="lzf") -> Path:
     if failures:
         write_failures(merged_failures, failures)
     return Path(out)
-
-
-def configure_parser(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("inputs", nargs="+", help="shard files (features.shard-1-of-4.h5 ...)")
-    parser.add_argument("--out", required=True, help="merged file")
-
-
-def run(args) -> int:
-    out = merge_files(args.inputs, args.out)
-    import h5py
-
-    with h5py.File(out, "r") as handle:
-        count = handle["label"].shape[0]
-    print(f"merge: {len(args.inputs)} files -> {out} ({count} samples)")
-    return 0

@@ -45,7 +45,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import io
@@ -59,7 +58,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from stadnet_keras.data.records import VideoRecord, check_unique, split_summary, top_classes
+from stadnet_keras.data.records import VideoRecord, check_unique, top_classes
 from stadnet_keras.io import atomic_path, atomic_write_text
 
 FAILURE_REASONS = (
@@ -92,6 +91,10 @@ class PrepareConfig:
         depth_weights: depth estimator folder (``None``: the shipped ``weights/depth``).
         filter: keyword arguments of the skeleton filter.
         mediapipe: keyword arguments of ``MediaPipeHolisticBackend``.
+        person: whom to follow when several people are in view: ``"center"``,
+            ``"largest"``, ``"left"``, ``"right"`` or the rank from the image's left (the
+            MediaPipe backend's ``person``, ``None`` = full frame without a choice; with
+            OpenPose JSON the tracking's choice).
     """
 
     size: int = 224
@@ -103,6 +106,7 @@ class PrepareConfig:
     depth_weights: str | None = None
     filter: dict = dataclasses.field(default_factory=dict)
     mediapipe: dict = dataclasses.field(default_factory=dict)
+    person: str | int | None = "center"
 
     def __post_init__(self):
         if int(self.size) < 75:
@@ -115,6 +119,10 @@ class PrepareConfig:
             value = getattr(self, name)
             if value is not None:
                 setattr(self, name, str(Path(value).absolute()))
+        if self.person is not None:
+            from stadnet_keras.pose.tracking import check_person
+
+            self.person = check_person(self.person)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -188,7 +196,7 @@ class VideoProcessor:
         if self._backend is None:
             from stadnet_keras.pose.backends import MediaPipeHolisticBackend
 
-            self._backend = MediaPipeHolisticBackend(**self.config.mediapipe)
+            self._backend = MediaPipeHolisticBackend(**{"person": self.config.person, **self.config.mediapipe})
         return self._backend
 
     def close(self) -> None:
@@ -206,7 +214,8 @@ class VideoProcessor:
         if not folder.is_dir() or not list_openpose_frames(folder):
             raise VideoFailure("pose_missing", f"{folder}: no OpenPose *_keypoints.json folder for this video")
         try:
-            sequence = read_openpose_dir(folder, fps=fps, width=width, height=height)
+            sequence = read_openpose_dir(folder, fps=fps, width=width, height=height,
+                                         choose="center" if self.config.person is None else self.config.person)
         except ValueError as error:
             raise VideoFailure("pose_invalid", str(error))
         if len(sequence) < frames.shape[0]:
@@ -553,6 +562,37 @@ def prepare_dataset(
                          seconds=time.perf_counter() - started, failures_path=written_failures)
 
 
+def source_provenance(source: dict) -> dict:
+    """The provenance attributes of a features file, from its data-source description.
+
+    Stated once, when the file is written, from what ``prepare`` reads (never guessed
+    later from names):
+
+    - ``dataset``: ``source["dataset"]`` when given, else ``chalearn`` for an IsoGD
+      source (``kind = "isogd"``) and ``custom`` for a manifest or a folder;
+    - ``synthetic``: ``source["synthetic"]`` when given, else whether the source folder
+      (``root``, or the manifest's folder) holds the ``synth.json`` that ``stadnet
+      synth`` writes beside the set it generates;
+    - ``split_scheme``: ``source["split"]`` (``official``: the splits as the source lists
+      them, ``paper``: the paper's random re-split), ``official`` when absent.
+
+    Args:
+        source: the ``description`` given to :func:`prepare_dataset` (``kind``, ``root``
+            or ``path``, ``split``, ...).
+
+    Returns:
+        ``{"dataset", "synthetic", "split_scheme"}`` for
+        :func:`stadnet_keras.data.hdf5.features_writer`.
+    """
+    kind = source.get("kind")
+    dataset = source.get("dataset") or ("chalearn" if kind == "isogd" else "custom")
+    synthetic = source.get("synthetic")
+    if synthetic is None:
+        folder = source.get("root") or (Path(str(source["path"])).parent if source.get("path") else None)
+        synthetic = folder is not None and (Path(str(folder)) / "synth.json").is_file()
+    return {"dataset": str(dataset), "synthetic": bool(synthetic), "split_scheme": str(source.get("split") or "official")}
+
+
 def assemble(parts: Path, records: Sequence[VideoRecord], out, class_names, config: PrepareConfig, description: dict,
              shard=None) -> int:
     """Write the features file from the finished parts of ``records`` (in that order), atomically."""
@@ -565,7 +605,8 @@ def assemble(parts: Path, records: Sequence[VideoRecord], out, class_names, conf
             loaded_fps.append(float(data["fps"]))
     fps = float(np.median(loaded_fps)) if loaded_fps else 0.0
     writer = features_writer(out, len(records), config.size, class_names, layout=config.layout,
-                             sequence_length=config.sequence_length, config=description, fps=fps, static_labels=static)
+                             sequence_length=config.sequence_length, config=description, fps=fps, static_labels=static,
+                             **source_provenance(description.get("source") or {}))
     try:
         if shard is not None:
             writer.set_attr("shard", f"{shard[0]}/{shard[1]}")
@@ -584,7 +625,16 @@ def assemble(parts: Path, records: Sequence[VideoRecord], out, class_names, conf
 
 # --------------------------------------------------------------------------- data sources
 def load_records(args) -> tuple[list[VideoRecord], list[str], dict]:
-    """Records, class names and a description from the CLI data-source options."""
+    """Records, class names and a description from the data-source options of ``stadnet prepare``.
+
+    Args:
+        args: any object with the attributes ``isogd``, ``lists``, ``manifest``,
+            ``folder``, ``out``, ``classes``, ``split``, ``top_classes``, ``only_splits``
+            (the parsed command line of :mod:`stadnet_keras.commands.prepare`).
+
+    Returns:
+        ``(records, class names, description of the source)``.
+    """
     from stadnet_keras.data.manifest import load_folder_dataset, load_manifest, parse_class_names
 
     classes = parse_class_names(args.classes)
@@ -634,47 +684,3 @@ def load_records(args) -> tuple[list[VideoRecord], list[str], dict]:
     if classes is not None:
         description["classes"] = list(names)
     return records, names, description
-
-
-# --------------------------------------------------------------------------- command line
-def configure_parser(parser: argparse.ArgumentParser) -> None:
-    source = parser.add_argument_group("data source (one of)")
-    source.add_argument("--isogd", metavar="ROOT", help="IsoGD root holding train/ valid/ test/ and the *_list.txt files")
-    source.add_argument("--lists", help="IsoGD list files (comma-separated, relative to ROOT; default: the three standard ones)")
-    source.add_argument("--manifest", metavar="CSV", help="manifest CSV: video,label[,split][,subject][,pose_dir]")
-    source.add_argument("--folder", metavar="ROOT", help="folder-per-class layout ROOT/<label>/<clip> (its manifest is written next to --out)")
-    parser.add_argument("--out", required=True, help="features HDF5 to write (e.g. features.h5)")
-    parser.add_argument("--pose-root", help="OpenPose JSON root: <pose-root>/<video path without suffix>/*_keypoints.json (default: MediaPipe)")
-    parser.add_argument("--static-labels", help="root of per-frame static labels <root>/<video without suffix>.csv")
-    parser.add_argument("--split", default="official", help="'official' (as listed) or 'paper' (random re-split, seed 7)")
-    parser.add_argument("--only-splits", help="prepare only these splits (comma-separated)")
-    parser.add_argument("--classes", help="known classes in label order: 'a,b,c' or @file (IsoGD: labels 1..249); others fail with unknown_label")
-    parser.add_argument("--top-classes", type=int, help="keep only the K classes with most training videos (e.g. 47)")
-    parser.add_argument("--size", type=int, default=224, help="hand crop side S in pixels (default 224, >= 75)")
-    parser.add_argument("--layout", default="paper", choices=("paper", "released"), help="97-d pose vector layout")
-    parser.add_argument("--sequence-length", type=int, default=40, help="frames per sequence T (default 40)")
-    parser.add_argument("--min-frames", type=int, default=5, help="shorter videos fail (default 5)")
-    parser.add_argument("--depth-weights", help="depth estimator folder (default: shipped weights/depth)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
-    parser.add_argument("--shard", help="'i/n': prepare the i-th of n slices (1-based); join with `stadnet merge`")
-    parser.add_argument("--failures", help="failures CSV (default: <out>.failures.csv)")
-    parser.add_argument("--allow-failures", action="store_true", help="exit 0 even when some videos failed")
-    parser.add_argument("--restart", action="store_true", help="discard finished videos of an earlier run")
-    parser.add_argument("--clean-parts", action="store_true", help="delete OUT.parts/ after a run without failures")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def run(args) -> int:
-    records, class_names, description = load_records(args)
-    if not records:
-        raise ValueError("no videos to prepare after the source, split and class options. Received: 0 records")
-    config = PrepareConfig(size=args.size, layout=args.layout, sequence_length=args.sequence_length,
-                           min_frames=args.min_frames, pose_root=args.pose_root, static_labels=args.static_labels,
-                           depth_weights=args.depth_weights)
-    splits = ", ".join(f"{name} {count}" for name, count in split_summary(records).items())
-    print(f"prepare: {len(records)} videos ({splits}), {len(class_names)} classes")
-    result = prepare_dataset(records, args.out, class_names, config, workers=args.workers, shard=args.shard,
-                             restart=args.restart, failures_path=args.failures, description=description,
-                             progress=not args.no_progress, clean_parts=args.clean_parts)
-    print(result.summary())
-    return 1 if result.failed and not args.allow_failures else 0

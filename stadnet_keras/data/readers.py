@@ -47,16 +47,8 @@ EMBEDDING_INPUTS = {"left_embedding": "left_embedding", "right_embedding": "righ
 LABEL_MODES = ("one_hot", "sparse", None)
 
 
-def _as_list(value) -> list[str] | None:
-    if value is None:
-        return None
-    if isinstance(value, str):
-        return [value]
-    return [str(item) for item in value]
-
-
 def select_indices(path, split=None, classes: Sequence[int] | None = None, labelled_only: bool = True) -> np.ndarray:
-    """Sorted sample indices of a file matching ``split`` and ``classes``.
+    """Sorted sample indices of a file matching ``split`` and ``classes`` (:meth:`SampleFile.indices`).
 
     Args:
         path: features or embeddings file.
@@ -65,16 +57,7 @@ def select_indices(path, split=None, classes: Sequence[int] | None = None, label
         labelled_only: drop samples with label ``-1``.
     """
     with SampleFile(path) as data:
-        labels = data.labels.astype(np.int64)
-        keep = np.ones(len(labels), bool)
-        splits = _as_list(split)
-        if splits is not None:
-            keep &= np.isin(data.splits, splits)
-        if classes is not None:
-            keep &= np.isin(labels, np.asarray(list(classes), np.int64))
-        if labelled_only:
-            keep &= labels >= 0
-    return np.flatnonzero(keep)
+        return data.indices(split=split, classes=classes, labelled_only=labelled_only)
 
 
 def top_classes_in_file(path, k: int, split: str = "train") -> list[int]:
@@ -141,13 +124,13 @@ class SampleStream:
                 missing += [name for name in ("static_left", "static_right") if name not in data]
             if missing:
                 raise ValueError(f"{self.path}: the file has no dataset(s) {missing}. Received: {sorted(data.handle.keys())}")
-            self.shapes = {name: data.handle[name].shape[1:] for name in list(self.inputs.values()) + list(self.extra_fields)}
+            self.shapes = {name: data.sample_shape(name) for name in list(self.inputs.values()) + list(self.extra_fields)}
             self.dtypes = {name: data.handle[name].dtype for name in self.shapes}
             self.sequence_length = int(attrs["T"])
             labels = data.labels.astype(np.int64)
             self.class_names = list(attrs.get("class_names") or [])
             if indices is None:
-                indices = select_indices(self.path, split=split, classes=classes, labelled_only=label_mode is not None)
+                indices = data.indices(split=split, classes=classes, labelled_only=label_mode is not None)
             indices = np.asarray(indices, np.int64)
             if indices.size and (indices.min() < 0 or indices.max() >= len(labels)):
                 raise ValueError(f"{self.path}: sample indices must be in 0..{len(labels) - 1}. Received: {indices.min()}..{indices.max()}")
@@ -212,7 +195,7 @@ def _tf():
 
 
 def _make_dataset(stream: SampleStream, batch_size: int, drop_remainder: bool, repeat: bool, prefetch: int | None,
-                  image_inputs: Sequence[str], scale_images: bool, float_inputs: Sequence[str], targets_as_dict: bool):
+                  image_inputs: Sequence[str], float_inputs: Sequence[str], targets_as_dict: bool):
     tf = _tf()
     signature = {}
     for name, field in list(stream.inputs.items()) + [(f, f) for f in stream.extra_fields]:
@@ -242,8 +225,7 @@ def _make_dataset(stream: SampleStream, batch_size: int, drop_remainder: bool, r
     def convert(inputs):
         inputs = dict(inputs)
         for name in image_inputs:
-            if scale_images:
-                inputs[name] = tf.cast(inputs[name], tf.float32) / 255.0
+            inputs[name] = tf.cast(inputs[name], tf.float32) / 255.0
         for name in float_inputs:
             inputs[name] = tf.cast(inputs[name], tf.float32)
         return inputs
@@ -262,8 +244,9 @@ def _make_dataset(stream: SampleStream, batch_size: int, drop_remainder: bool, r
     return dataset
 
 
-def features_dataset(
+def sample_dataset(
     path,
+    inputs,
     batch_size: int = 8,
     split=None,
     classes: Sequence[int] | None = None,
@@ -271,19 +254,21 @@ def features_dataset(
     shuffle: bool = True,
     seed: int = 0,
     label_mode: str | None = "one_hot",
-    scale_images: bool = True,
-    static_targets: bool = False,
     targets_as_dict: bool = False,
     extra_fields: Sequence[str] = (),
     repeat: bool = False,
     drop_remainder: bool = False,
     initial_epoch: int = 0,
     prefetch: int | None = 2,
+    image_inputs: Sequence[str] = (),
+    float_inputs: Sequence[str] = (),
+    static_targets: bool = False,
 ):
-    """``tf.data.Dataset`` of a features file: inputs ``left_hand``, ``right_hand``, ``pose``.
+    """``tf.data.Dataset`` of any features or embeddings file; the engine of both readers.
 
     Args:
-        path: features HDF5 (``stadnet prepare``).
+        path: the HDF5 file.
+        inputs: ``{model input name: dataset name}``.
         batch_size: samples per batch.
         split: split name(s) to read; ``None`` reads every split.
         classes: original labels to keep, in the order that defines the new labels.
@@ -291,54 +276,56 @@ def features_dataset(
         shuffle: new permutation of the samples every epoch (seeded).
         seed: shuffle seed.
         label_mode: ``"one_hot"``, ``"sparse"`` or ``None`` (inputs only).
-        scale_images: crops as float32 / 255 (else uint8).
-        static_targets: labels become a dict with per-frame ``static_left`` / ``static_right``.
         targets_as_dict: labels as ``{"dynamic_gesture": labels}``.
         extra_fields: other datasets (e.g. ``"hand_present"``, ``"length"``) added to the inputs.
         repeat: repeat forever (use with ``steps_per_epoch``).
         drop_remainder: drop the last incomplete batch.
         initial_epoch: first epoch number of the shuffle order.
         prefetch: batches to prefetch (``None``: autotune, ``0``: none).
+        image_inputs: inputs cast to float32 and divided by 255.
+        float_inputs: inputs cast to float32.
+        static_targets: labels become a dict with per-frame ``static_left`` / ``static_right``.
 
     Returns:
         The dataset; ``dataset.stream`` (the :class:`SampleStream`) tells ``len()``,
         ``num_classes`` and the chosen ``indices``.
     """
-    stream = SampleStream(path, FEATURE_INPUTS, indices=indices, classes=classes, split=split, label_mode=label_mode,
+    stream = SampleStream(path, inputs, indices=indices, classes=classes, split=split, label_mode=label_mode,
                           shuffle=shuffle, seed=seed, initial_epoch=initial_epoch, static_targets=static_targets,
                           extra_fields=extra_fields)
-    dataset = _make_dataset(stream, batch_size, drop_remainder, repeat, prefetch, ("left_hand", "right_hand"),
-                            scale_images, ("pose",), targets_as_dict or static_targets)
+    dataset = _make_dataset(stream, batch_size, drop_remainder, repeat, prefetch, image_inputs, float_inputs,
+                            targets_as_dict or static_targets)
     dataset.stream = stream
     return dataset
 
 
-def embeddings_dataset(
-    path,
-    batch_size: int = 32,
-    split=None,
-    classes: Sequence[int] | None = None,
-    indices=None,
-    shuffle: bool = True,
-    seed: int = 0,
-    label_mode: str | None = "one_hot",
-    targets_as_dict: bool = False,
-    extra_fields: Sequence[str] = (),
-    repeat: bool = False,
-    drop_remainder: bool = False,
-    initial_epoch: int = 0,
-    prefetch: int | None = 2,
-):
+def features_dataset(path, batch_size: int = 8, *, scale_images: bool = True, **options):
+    """``tf.data.Dataset`` of a features file: inputs ``left_hand``, ``right_hand``, ``pose``.
+
+    Args:
+        path: features HDF5 (``stadnet prepare``).
+        batch_size: samples per batch.
+        scale_images: crops as float32 / 255 (else uint8).
+        **options: the selection, order and label arguments of :func:`sample_dataset`
+            (``split``, ``classes``, ``indices``, ``shuffle``, ``seed``, ``label_mode``,
+            ``targets_as_dict``, ``static_targets``, ``extra_fields``, ``repeat``,
+            ``drop_remainder``, ``initial_epoch``, ``prefetch``).
+
+    Returns:
+        The dataset (with ``dataset.stream``).
+    """
+    return sample_dataset(path, FEATURE_INPUTS, batch_size, image_inputs=("left_hand", "right_hand") if scale_images else (),
+                          float_inputs=("pose",), **options)
+
+
+def embeddings_dataset(path, batch_size: int = 32, **options):
     """``tf.data.Dataset`` of an embeddings file: inputs ``left_embedding``, ``right_embedding``, ``pose``.
 
-    Same arguments as :func:`features_dataset`; embeddings are cast from float16 to float32.
+    Same ``options`` as :func:`features_dataset` (but no ``static_targets``); embeddings
+    are cast from float16 to float32.
     """
-    stream = SampleStream(path, EMBEDDING_INPUTS, indices=indices, classes=classes, split=split, label_mode=label_mode,
-                          shuffle=shuffle, seed=seed, initial_epoch=initial_epoch, extra_fields=extra_fields)
-    dataset = _make_dataset(stream, batch_size, drop_remainder, repeat, prefetch, (), False,
-                            ("left_embedding", "right_embedding", "pose"), targets_as_dict)
-    dataset.stream = stream
-    return dataset
+    return sample_dataset(path, EMBEDDING_INPUTS, batch_size, float_inputs=("left_embedding", "right_embedding", "pose"),
+                          **options)
 
 
 def iterate_batches(path, fields: Sequence[str], batch_size: int = 8, indices=None) -> Iterator[tuple[np.ndarray, dict]]:
@@ -350,5 +337,4 @@ def iterate_batches(path, fields: Sequence[str], batch_size: int = 8, indices=No
         order = np.arange(len(data)) if indices is None else np.asarray(indices, np.int64)
         for start in range(0, len(order), int(batch_size)):
             chunk = order[start : start + int(batch_size)]
-            samples = [data.read(index, fields) for index in chunk]
-            yield chunk, {name: np.stack([sample[name] for sample in samples]) for name in fields}
+            yield chunk, data.read_rows(chunk, fields)

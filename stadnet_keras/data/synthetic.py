@@ -51,7 +51,6 @@ Example:
 
 from __future__ import annotations
 
-import argparse
 import csv
 import dataclasses
 import io
@@ -536,6 +535,20 @@ def _static_csv(static: np.ndarray) -> str:
     return buffer.getvalue()
 
 
+def video_path(split: str, number: int) -> str:
+    """Where the set keeps the ``number``-th (1-based) video of a split, relative to its root.
+
+    Its OpenPose JSON is in ``pose/<the same path without suffix>/`` and its static labels
+    in ``static_labels/<the same path without suffix>.csv``. The lists hold the videos of a
+    split in this order, so ``video_path("test", 1)`` is the first line of ``test_list.txt``.
+
+    Example:
+    >>> video_path("test", 1)
+    'test/001/M_00001.avi'
+    """
+    return f"{split}/{(int(number) - 1) // 200 + 1:03d}/M_{int(number):05d}.avi"
+
+
 def write_synthetic_dataset(
     out,
     classes: str | int | None = "2x2",
@@ -612,9 +625,8 @@ def write_synthetic_dataset(
         scaled = dataclasses.replace(subject, unit=subject.unit * height / 240.0)
         images, observed, _, static = make_video(scaled, trajectory, shape, frames, rng, width, height, noise)
         observed = observed.replace(fps=fps)
-        folder = f"{split}/{(number - 1) // 200 + 1:03d}"
-        stem = f"M_{number:05d}"
-        video = f"{folder}/{stem}.avi"
+        video = video_path(split, number)
+        folder, stem = video.rsplit("/", 1)[0], Path(video).stem
         from stadnet_keras.video import write_video
 
         write_video(out / video, images, fps)
@@ -673,41 +685,3 @@ def read_static_labels(path, frames: int | None = None, class_names: Sequence[st
     if frames is not None and len(labels) != frames:
         raise ValueError(f"{path}: expected {frames} frames of static labels. Received: {len(labels)}")
     return np.array(labels, np.int16).reshape(-1, 2)
-
-
-# ------------------------------------------------------------------ command line
-def configure_parser(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--classes", default="2x2", help="class grid 'TxS' (trajectories x hand shapes) or a number (default 2x2 = 4 classes)")
-    parser.add_argument("--trajectories", default=None, help=f"comma-separated trajectory names from {','.join(TRAJECTORIES)}")
-    parser.add_argument("--shapes", default=None, help=f"comma-separated hand shapes from {','.join(SHAPES)}")
-    parser.add_argument("--videos-per-class", type=int, default=6, help="training videos per class (default 6)")
-    parser.add_argument("--valid-per-class", type=int, default=2, help="validation videos per class (default 2)")
-    parser.add_argument("--test-per-class", type=int, default=2, help="test videos per class (default 2)")
-    parser.add_argument("--min-frames", type=int, default=20, help="shortest video in frames (default 20)")
-    parser.add_argument("--max-frames", type=int, default=50, help="longest video in frames (default 50)")
-    parser.add_argument("--subjects", type=int, default=10, help="size of the subject pool (default 10)")
-    parser.add_argument("--noise", type=float, default=1.0, help="scale of keypoint noise and drop-outs (0 = exact)")
-    parser.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
-
-
-def run(args) -> int:
-    trajectories = args.trajectories.split(",") if args.trajectories else None
-    shapes = args.shapes.split(",") if args.shapes else None
-    classes = args.classes
-    if trajectories or shapes:
-        classes = f"{len(trajectories) if trajectories else 2}x{len(shapes) if shapes else 2}"
-    for name in ("videos_per_class", "valid_per_class", "test_per_class"):
-        if getattr(args, name) < 0:
-            raise ValueError(f"--{name.replace('_', '-')} must be >= 0. Received: {getattr(args, name)}")
-    result = write_synthetic_dataset(
-        args.out, classes=classes, videos_per_class=args.videos_per_class, valid_per_class=args.valid_per_class,
-        test_per_class=args.test_per_class, min_frames=args.min_frames, max_frames=args.max_frames,
-        subjects=args.subjects, seed=args.seed, noise=args.noise, trajectories=trajectories, shapes=shapes,
-        progress=True,
-    )
-    print(
-        f"synth: {len(result.records)} videos ({result.frames} frames), {len(result.class_names)} classes "
-        f"{result.class_names} in {result.seconds:.1f} s -> {result.root}"
-    )
-    return 0

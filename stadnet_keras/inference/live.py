@@ -61,7 +61,7 @@ import numpy as np
 
 from stadnet_keras.data.sequences import pad_or_trim
 from stadnet_keras.hands import (
-    DEFAULT_DEPTH, REFERENCE_HEIGHT, SIDES, box_sides, crop_hands, forearm_angles, hand_centres,
+    DEFAULT_DEPTH, REFERENCE_HEIGHT, SIDES, box_sides, crop_hands, hand_locations,
 )
 from stadnet_keras.inference.results import FrameResult, GestureEvent, static_entry, top_k_entries
 from stadnet_keras.pose.descriptors import dynamic_features, normalise_joints, upper_body
@@ -177,7 +177,7 @@ class StreamRecognizer:
     @classmethod
     def from_run(cls, run_dir, fps: float, frame_height: int, spotting=None, backend="mediapipe",
                  depth_estimators=None, top_k: int = 5, filter_kwargs=None, keep_images: bool = True,
-                 warm_up: bool = True) -> "StreamRecognizer":
+                 warm_up: bool = True, person="center") -> "StreamRecognizer":
         """A recognizer from a training run directory (``head.keras``, ``static_detector.keras``, …).
 
         Args:
@@ -192,6 +192,8 @@ class StreamRecognizer:
             filter_kwargs: skeleton-filter parameters.
             keep_images: keep frames in the results (rendering).
             warm_up: run both models once on zeros first (:meth:`warm_up`).
+            person: with a backend name, whom it follows (``"center"``, ``"largest"``,
+                ``"left"``, ``"right"``, the rank from the image's left, ``None`` = full frame).
         """
         from stadnet_keras.inference.offline import load_run
 
@@ -203,7 +205,7 @@ class StreamRecognizer:
         if isinstance(backend, str):
             from stadnet_keras.pose.backends import get_backend
 
-            backend = get_backend(backend)
+            backend = get_backend(backend, person=person)
         recognizer = cls(artifacts.head, artifacts.static_detector, artifacts.class_names,
                          artifacts.static_class_names, depth_estimators, fps, frame_height, spotting=spotting,
                          backend=backend, layout=artifacts.layout, top_k=top_k, filter_kwargs=filter_kwargs,
@@ -277,10 +279,12 @@ class StreamRecognizer:
         missing = {"body", "hand_left", "hand_right"} - set(keypoints)
         if missing:
             raise ValueError(f"frame {self._pushed}: keypoints need 'body', 'hand_left', 'hand_right'. Received: missing {sorted(missing)}")
-        self._raw.append(rgb)
+        seen = [bool(np.any(np.asarray(keypoints[f"hand_{side}"])[:, 2] > 0)) for side in SIDES]
+        self._raw.append((rgb, seen))  # with the hands the hand model saw (else the filter holds them)
         self._arrivals.append((self._pushed, started))
         self._pushed += 1
-        output = self.filter.push(keypoints["body"], keypoints["hand_left"], keypoints["hand_right"])
+        output = self.filter.push(keypoints["body"], keypoints["hand_left"], keypoints["hand_right"],
+                                  keypoints.get("pose_hand_left"), keypoints.get("pose_hand_right"))
         return self._process([] if output is None else [output], started)
 
     def finish(self) -> tuple[list[FrameResult], list[GestureEvent]]:
@@ -293,8 +297,8 @@ class StreamRecognizer:
 
     def _process(self, outputs, started: float) -> tuple[list[FrameResult], list[GestureEvent]]:
         frames, closed = [], []
-        for body, hand_left, hand_right in outputs:
-            frame_result, segments = self._frame(self._raw.popleft(), body, hand_left, hand_right)
+        for body, hand_left, hand_right, *pose_hands in outputs:
+            frame_result, segments = self._frame(*self._raw.popleft(), body, hand_left, hand_right, *pose_hands)
             frames.append(frame_result)
             closed += segments
         events = [self._classify(segment, started) for segment in closed]
@@ -322,20 +326,26 @@ class StreamRecognizer:
             depth[key] = value if np.isfinite(value) and value > 0 else DEFAULT_DEPTH
         return depth
 
-    def _frame(self, rgb, body, hand_left, hand_right):
+    def _frame(self, rgb, seen, body, hand_left, hand_right, pose_hand_left=None, pose_hand_right=None):
         scale = self._reference_scale
         body_ref = np.asarray(body, np.float32).copy()
         body_ref[:, :2] *= scale
-        hands_ref = {}
-        for side, hand in (("left", hand_left), ("right", hand_right)):
+        hands_ref, pose_hands_ref = {}, {}
+        for side, hand, pose_hand in (("left", hand_left, pose_hand_left), ("right", hand_right, pose_hand_right)):
             hands_ref[side] = np.asarray(hand, np.float32).copy()
             hands_ref[side][:, :2] *= scale
+            pose_hands_ref[side] = None if pose_hand is None else np.asarray(pose_hand, np.float32).copy()
+            if pose_hand is not None:
+                pose_hands_ref[side][:, :2] *= scale
         depth = self._depth(body_ref)
         crops, present, boxes = [], [], np.zeros((2, 4), np.float32)
         for column, side in enumerate(SIDES):
-            centres, here = hand_centres(body_ref[None], hands_ref[side][None], side)
+            pose_hand = None if pose_hands_ref[side] is None else pose_hands_ref[side][None]
+            # the same order of preference as clip.video_features (hands.hand_locations)
+            located = hand_locations(body_ref[None], hands_ref[side][None], side, pose_hand=pose_hand,
+                                     hand_held=[not seen[column]])
+            centres, here, angles = located["centres"], located["present"], located["angles"]
             sides = box_sides(np.asarray([depth[side]]))
-            angles = forearm_angles(body_ref[None], side)
             crop = crop_hands([rgb], centres, sides, angles, here, self.frame_height, self.image_size)[0]
             crops.append(crop)
             present.append(bool(here[0]) and bool(crop.any()))

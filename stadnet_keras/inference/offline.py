@@ -11,24 +11,22 @@ kept in a ring buffer, so a new frame costs two CNN passes, never a whole window
 motion-energy spotter (:mod:`stadnet_keras.spotting`) cuts the stream into gestures;
 each closed segment is classified by the StaDNet head on the cached embeddings.
 
-Both read a training run directory (``RUN/head.keras``, ``RUN/static_detector.keras``,
-``RUN/class_names.json``, ``RUN/config.yaml``, ``RUN/data.json``).
+Both read a training run directory through
+:class:`~stadnet_keras.training.run_directory.RunDirectory` (:func:`load_run`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from stadnet_keras.data.sequences import pad_or_trim, sequence_window
+from stadnet_keras.data.sequences import SEQUENCE_LENGTH, pad_or_trim, sequence_window
 from stadnet_keras.clip import video_features
 from stadnet_keras.inference.results import static_entry, top_k_entries
 from stadnet_keras.pose.keypoints import PoseSequence
-from stadnet_keras.pose.openpose import read_openpose_dir
 
 SIDES = ("left", "right")
 
@@ -48,57 +46,38 @@ class RunArtifacts:
     run_dir: Path
 
 
-def _read_json(path: Path, what: str):
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: {what} not found; is this a training run directory? Received: a missing file")
-    except json.JSONDecodeError as error:
-        raise ValueError(f"{path}: {what} is not valid JSON (line {error.lineno}). Received: {error.msg}")
-
-
 def load_run(run_dir) -> RunArtifacts:
     """Load the head, the static detector and the metadata of a training run.
+
+    Everything is read through :class:`~stadnet_keras.training.run_directory.RunDirectory`:
+    the head in its one fallback order (``head.keras``, ``checkpoints/best.keras``,
+    ``checkpoints/last.keras``), the detector (``static_detector.keras``, else the file
+    ``data.json`` names), ``class_names.json`` and the ``layout`` of ``data.json``.
 
     Args:
         run_dir: a directory written by ``stadnet train``.
 
     Returns:
         A :class:`RunArtifacts`.
+
+    Raises:
+        ValueError: one line naming the run and the missing piece.
     """
-    import keras
-
     from stadnet_keras.models.static_detector import static_class_names
+    from stadnet_keras.training.run_directory import RunDirectory
 
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise ValueError(f"{run_dir}: expected a training run directory. Received: no such directory")
-    head_path = run_dir / "head.keras"
-    if not head_path.exists():
-        best = run_dir / "checkpoints" / "best.keras"
-        head_path = best if best.exists() else head_path
-    if not head_path.exists():
-        raise ValueError(f"{run_dir}: no head.keras nor checkpoints/best.keras; train first. Received: {sorted(p.name for p in run_dir.iterdir())}")
-    head = keras.saving.load_model(str(head_path), safe_mode=True, compile=False)
-    detector_path = run_dir / "static_detector.keras"
-    data = _read_json(run_dir / "data.json", "data.json") if (run_dir / "data.json").exists() else {}
-    if not detector_path.exists() and data.get("static_detector"):
-        detector_path = Path(data["static_detector"])
-    if not detector_path.exists():
-        raise ValueError(f"{run_dir}: static_detector.keras not found (needed to embed hand crops). Received: {detector_path}")
-    detector = keras.saving.load_model(str(detector_path), safe_mode=True, compile=False)
-    class_names = _read_json(run_dir / "class_names.json", "class_names.json")
-    attributes = data.get("attributes", {}) if isinstance(data, dict) else {}
-    sequence_length = int(head.input_shape["pose"][1] if isinstance(head.input_shape, dict) else head.input_shape[2][1])
+    run = RunDirectory(run_dir)
+    head = run.load_head()
+    detector = run.load_static_detector()
     return RunArtifacts(
         head=head,
         static_detector=detector,
-        class_names=list(class_names),
+        class_names=run.class_names(head.num_classes),
         static_class_names=tuple(static_class_names(detector)),
-        sequence_length=sequence_length,
+        sequence_length=int(head.sequence_length or SEQUENCE_LENGTH),
         image_size=int(detector.input_shape[1]),
-        layout=str(attributes.get("layout", data.get("layout", "paper"))),
-        run_dir=run_dir,
+        layout=run.layout(),
+        run_dir=run.path,
     )
 
 
@@ -125,6 +104,10 @@ class Recognizer:
         backend: pose backend name used when no OpenPose JSON is given (``"mediapipe"``).
         layout: 97-d layout of ``x_dyn`` (must match the training data).
         static_detector: the detector alone (for frames outside the ``T``-frame window).
+        person: whom to recognise when several people are in view: ``"center"``
+            (default), ``"largest"``, ``"left"``, ``"right"`` or the rank from the image's
+            left (the person-locked MediaPipe backend; with OpenPose JSON, the tracking's
+            choice); ``None`` = full-frame MediaPipe without a choice.
 
     Example:
     >>> recognizer = Recognizer.from_run("runs/demo/train")              # doctest: +SKIP
@@ -134,7 +117,7 @@ class Recognizer:
     """
 
     def __init__(self, model, class_names, static_class_names, depth_estimators=None, backend="mediapipe",
-                 layout="paper", static_detector=None, filter_kwargs=None):
+                 layout="paper", static_detector=None, filter_kwargs=None, person="center"):
         self.model = model
         self.class_names = list(class_names)
         self.static_class_names = tuple(static_class_names)
@@ -144,6 +127,7 @@ class Recognizer:
             depth_estimators = load_depth_estimators()
         self.depth_estimators = depth_estimators
         self.backend_name = backend
+        self.person = person
         self.layout = layout
         self.static_detector = static_detector
         self.filter_kwargs = dict(filter_kwargs or {})
@@ -152,8 +136,8 @@ class Recognizer:
         self.image_size = int(shape[2])
 
     @classmethod
-    def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None) -> "Recognizer":
-        """A recognizer from a training run directory (full model rebuilt from the head)."""
+    def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person="center") -> "Recognizer":
+        """A recognizer from a training run directory (full model rebuilt from the head); ``person`` as above."""
         artifacts = load_run(run_dir)
         return cls(
             full_model_from_run(artifacts),
@@ -163,24 +147,29 @@ class Recognizer:
             backend=backend,
             layout=artifacts.layout,
             static_detector=artifacts.static_detector,
+            person=person,
         )
 
     # ------------------------------------------------------------------ pose + features
-    def pose(self, video, pose_dir=None) -> PoseSequence:
-        """The person's keypoints: from OpenPose JSON in ``pose_dir``, else from the backend."""
+    def pose(self, video, pose_dir=None, pose_format: str = "auto") -> PoseSequence:
+        """The person's keypoints: from ``pose_dir`` (any :data:`stadnet_keras.pose.formats.POSE_FORMATS`,
+        ``pose_format`` or detected), else from the backend."""
         from stadnet_keras.video import video_info
 
         info = video_info(video)
         if pose_dir is not None:
-            return read_openpose_dir(pose_dir, fps=info.fps, width=info.width, height=info.height)
+            from stadnet_keras.pose.formats import read_pose
+
+            return read_pose(pose_dir, format=pose_format, fps=info.fps, width=info.width, height=info.height,
+                             choose=self.person or "center")
         from stadnet_keras.pose.backends import get_backend
 
-        with get_backend(self.backend_name) as backend:
+        with get_backend(self.backend_name, person=self.person) as backend:
             return backend.extract_video(video)
 
-    def features(self, video, pose_dir=None):
+    def features(self, video, pose_dir=None, pose_format: str = "auto"):
         """:class:`stadnet_keras.clip.VideoFeatures` of a clip, at the model's crop size."""
-        sequence = self.pose(video, pose_dir)
+        sequence = self.pose(video, pose_dir, pose_format)
         if len(sequence) == 0:
             raise ValueError(f"{video}: no frames with pose. Received: an empty pose sequence")
         return video_features(video, sequence, self.depth_estimators, size=self.image_size,
@@ -232,12 +221,13 @@ class Recognizer:
                 static[side][outside] = predicted * present[:, None]
         return {"dynamic": np.asarray(outputs["dynamic_gesture"])[0], "static_left": static["left"], "static_right": static["right"]}
 
-    def predict_video(self, video, pose_dir=None, top_k: int = 5, render=None) -> dict:
+    def predict_video(self, video, pose_dir=None, top_k: int = 5, render=None, pose_format: str = "auto") -> dict:
         """Recognise the gestures of one clip.
 
         Args:
             video: any file OpenCV reads (any resolution and frame rate).
-            pose_dir: folder of OpenPose JSON for this video (else the pose backend runs).
+            pose_dir: this video's pose: OpenPose JSON folder, MMPose / MediaPipe JSON or
+                ``.pose`` file (else the pose backend runs).
             top_k: number of dynamic gestures reported.
             render: path of an overlay video (``.webm`` plays in browsers, ``.mp4``/``.avi``) or a ``.png`` frame to write.
 
@@ -248,7 +238,7 @@ class Recognizer:
             absent) and ``timing_ms``.
         """
         started = time.perf_counter()
-        features = self.features(video, pose_dir)
+        features = self.features(video, pose_dir, pose_format)
         prepared = time.perf_counter()
         outputs = self.predict_arrays(features.left, features.right, features.x_dyn)
         finished = time.perf_counter()

@@ -1,4 +1,4 @@
-"""``stadnet extract-pose``: videos -> OpenPose-format JSON per frame (MediaPipe Holistic).
+"""Videos -> OpenPose-format JSON per frame (MediaPipe Holistic): the work of ``stadnet extract-pose``.
 
 Usage::
 
@@ -23,19 +23,16 @@ run ends with a summary line and exits non-zero when anything failed.
 
 from __future__ import annotations
 
-import argparse
 import csv
-import importlib.util
 import io
 import json
 import multiprocessing
-import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
 
-from stadnet_keras.pose.backends import BACKENDS
 from stadnet_keras.io import atomic_write_text
 from stadnet_keras.pose.openpose import list_openpose_frames, write_openpose_dir
 
@@ -155,43 +152,49 @@ def _worker_extract(video: str, folder: str, backend_name: str, backend_kwargs: 
         return video, _reason(error)
 
 
-# --------------------------------------------------------------------------- command
-def configure_parser(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("input", metavar="VIDEO_OR_DIR", help="a video file, or a folder searched recursively for videos")
-    parser.add_argument("--out", required=True, metavar="DIR", help="output folder (one sub-folder per video)")
-    parser.add_argument("--backend", default="mediapipe", choices=sorted(BACKENDS), help="pose extractor (default: mediapipe)")
-    parser.add_argument("--workers", type=int, default=1, help="parallel processes, each with its own model (default: 1)")
-    parser.add_argument("--model-complexity", type=int, default=1, choices=(0, 1, 2),
-                        help="MediaPipe pose model; only 1 ships with the mediapipe wheel (default: 1)")
-    parser.add_argument("--visibility-threshold", type=float, default=0.3,
-                        help="body landmarks with lower visibility are written as missing (default: 0.3)")
-    parser.add_argument("--min-detection-confidence", type=float, default=0.5)
-    parser.add_argument("--max-frames", type=int, default=None, help="only the first N frames of each video")
-    parser.add_argument("--force", action="store_true", help="redo videos that are already done")
+# --------------------------------------------------------------------------- batch
+@dataclass
+class ExtractResult:
+    """Outcome of :func:`extract_videos`: counts and the failures with their reasons."""
+
+    done: int
+    skipped: int
+    failures: list[tuple[str, str]]
+    failures_path: Path
+
+    def summary(self) -> str:
+        text = f"extract-pose: {self.done} done, {self.skipped} skipped (already done), {len(self.failures)} failed"
+        return text + (f"; reasons in {self.failures_path}" if self.failures else "")
 
 
-def run(args) -> int:
-    if args.workers < 1:
-        raise ValueError(f"--workers must be at least 1. Received: {args.workers}")
-    if args.max_frames is not None and args.max_frames < 1:
-        raise ValueError(f"--max-frames must be at least 1. Received: {args.max_frames}")
-    if args.backend == "mediapipe" and importlib.util.find_spec("mediapipe") is None:
-        raise ValueError(
-            "the MediaPipe pose backend needs the `mediapipe` package: pip install 'stadnet-keras[mediapipe]' "
-            "(mediapipe==0.10.21). Received: --backend mediapipe without mediapipe installed"
-        )
+def extract_videos(input_path, out, backend: str = "mediapipe", workers: int = 1, backend_kwargs: dict | None = None,
+                   max_frames: int | None = None, force: bool = False, progress: bool = True) -> ExtractResult:
+    """Extract every video of ``input_path`` into ``out`` (the module docstring's layout).
+
+    Args:
+        input_path: a video file, or a folder searched recursively (:func:`find_videos`).
+        out: output folder, one sub-folder per video.
+        backend: pose backend name (:data:`~stadnet_keras.pose.backends.BACKENDS`).
+        workers: processes, each with its own backend (1: this process).
+        backend_kwargs: keyword arguments of the backend.
+        max_frames: only the first frames of each video.
+        force: redo videos that already have their done-marker.
+        progress: show a tqdm bar on stderr.
+
+    Returns:
+        An :class:`ExtractResult`; ``out/failures.csv`` lists this run's failures.
+
+    Example:
+    ```python
+    result = extract_videos("clips/", "pose/", workers=2)
+    print(result.summary())
+    ```
+    """
     from tqdm import tqdm
 
-    os.environ.setdefault("GLOG_minloglevel", "2")  # MediaPipe's C++ logging, in this command's processes only
-    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
-    output = Path(args.out)
-    listed = find_videos(args.input)
-    backend_kwargs = {
-        "model_complexity": args.model_complexity,
-        "visibility_threshold": args.visibility_threshold,
-        "min_detection_confidence": args.min_detection_confidence,
-    }
-
+    output = Path(out)
+    backend_kwargs = dict(backend_kwargs or {})
+    listed = find_videos(input_path)
     failures: list[tuple[str, str]] = []
     pending: list[tuple[Path, Path]] = []
     owners: dict[Path, Path] = {}
@@ -202,33 +205,33 @@ def run(args) -> int:
             failures.append((str(video), f"its output folder {folder} is already used by {owners[folder]}; rename one of them"))
             continue
         owners[folder] = video
-        if is_done(folder) and not args.force:
+        if is_done(folder) and not force:
             skipped += 1
         else:
             pending.append((video, folder))
 
     done = 0
-    progress = tqdm(total=len(listed), initial=skipped, unit="video", desc="extract-pose", file=sys.stderr)
+    bar = tqdm(total=len(listed), initial=skipped, unit="video", desc="extract-pose", file=sys.stderr, disable=not progress)
     try:
-        if pending and args.workers == 1:
+        if pending and workers == 1:
             from stadnet_keras.pose.backends import get_backend
 
-            with get_backend(args.backend, **backend_kwargs) as backend:
+            with get_backend(backend, **backend_kwargs) as model:
                 for video, folder in pending:
                     try:
-                        extract_one(video, folder, backend, args.max_frames, args.backend)
+                        extract_one(video, folder, model, max_frames, backend)
                         done += 1
                     except KeyboardInterrupt:
                         raise
                     except Exception as error:  # noqa: BLE001 - reported in failures.csv
                         failures.append((str(video), _reason(error)))
-                    progress.update(1)
+                    bar.update(1)
         elif pending:
             context = multiprocessing.get_context("spawn")  # no fork of a process holding threads / graphs
-            workers = min(args.workers, len(pending))
-            with ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_init_worker) as pool:
+            with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context,
+                                     initializer=_init_worker) as pool:
                 futures = {
-                    pool.submit(_worker_extract, str(video), str(folder), args.backend, backend_kwargs, args.max_frames): str(video)
+                    pool.submit(_worker_extract, str(video), str(folder), backend, backend_kwargs, max_frames): str(video)
                     for video, folder in pending
                 }
                 try:
@@ -241,23 +244,19 @@ def run(args) -> int:
                             done += 1
                         else:
                             failures.append((video, reason))
-                        progress.update(1)
+                        bar.update(1)
                 except KeyboardInterrupt:
                     for future in futures:
                         future.cancel()
                     raise
     finally:
-        progress.close()
+        bar.close()
         output.mkdir(parents=True, exist_ok=True)
         order = {str(video): number for number, (video, _) in enumerate(listed)}
         failures.sort(key=lambda item: order.get(item[0], len(order)))
         failures_path = write_failures(output / FAILURES_FILE, failures)
-
-    summary = f"extract-pose: {done} done, {skipped} skipped (already done), {len(failures)} failed"
-    if failures:
-        summary += f"; reasons in {failures_path}"
-    print(summary)
-    return 1 if failures else 0
+    return ExtractResult(done=done, skipped=skipped, failures=failures, failures_path=failures_path)
 
 
-__all__ = ["DONE_MARKER", "FAILURES_FILE", "VIDEO_SUFFIXES", "configure_parser", "extract_one", "find_videos", "run"]
+__all__ = ["DONE_MARKER", "FAILURES_FILE", "VIDEO_SUFFIXES", "ExtractResult", "extract_one", "extract_videos",
+           "find_videos"]

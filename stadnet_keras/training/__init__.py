@@ -3,7 +3,11 @@
 - :mod:`stadnet_keras.training.phases` — `PHASES`, `Phase`, `set_phase_trainable`,
   `PhaseUnlock`, `fit_phases`, `make_optimizer` (Adam with the old Keras `decay`).
 - :mod:`stadnet_keras.training.trainer` — `train(config, run_dir, resume=False)`.
-- :mod:`stadnet_keras.training.cli` — the `stadnet train` command.
+- :mod:`stadnet_keras.training.run_directory` — `RunDirectory`, the run directory that
+  `train` writes and evaluation, inference, the notebooks and the benchmarks read.
+- :mod:`stadnet_keras.training.static` — `train_static_detector` (the static hand detector).
+
+The `stadnet train` command is :mod:`stadnet_keras.commands.train`.
 
 Names are imported lazily, so `stadnet train --help` does not load TensorFlow.
 """
@@ -25,7 +29,8 @@ _EXPORTS = {
     "phase_trainable_names": "phases",
     "set_phase_trainable": "phases",
     "load_training_data": "trainer",
-    "read_history": "trainer",
+    "read_history": "run_directory",
+    "RunDirectory": "run_directory",
     "train": "trainer",
 }
 

@@ -21,7 +21,8 @@ right hands matter (``--flip`` turns them on).
 Validation: the file's ``valid`` split for an HDF5 file (``test`` samples are never
 used), otherwise a stratified random ``--validation-split``. The output folder gets:
 
-- ``static_detector.keras`` — the trained detector (class names in its config);
+- ``static_detector.keras`` — the trained detector (class names in its config), written
+  last, so its presence means the run finished;
 - ``metrics.json`` — accuracy, per-class accuracy, raw and normalised confusion, sizes,
   settings, training history, and the evaluated items with their predicted classes;
 - ``confusion.csv`` — the row-normalised confusion matrix (rows = true class);
@@ -31,17 +32,15 @@ used), otherwise a stratified random ``--validation-split``. The output folder g
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from stadnet_keras import figures, metrics as metrics_lib
-from stadnet_keras.io import atomic_write_text
+from stadnet_keras.io import atomic_path, atomic_write_text
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 VALID_SPLITS = ("valid", "validation", "val")
@@ -515,9 +514,6 @@ def train_static_detector(
         accuracy = float((predicted == true_labels).mean())
 
         out.mkdir(parents=True, exist_ok=True)
-        temporary = out / ".static_detector.partial.keras"
-        detector.save(temporary)
-        os.replace(temporary, out / "static_detector.keras")
 
         epochs_run = len(history.history.get("loss", []))
         history_lines = ["epoch," + ",".join(history.history)]
@@ -557,58 +553,9 @@ def train_static_detector(
             normalised, class_names=list(source.class_names), path=out / "confusion.png",
             title=f"static detector, {evaluated_on} accuracy {accuracy:.1%} (n={len(eval_indices)})",
         )
+        with atomic_path(out / "static_detector.keras") as temporary:  # last: it marks the run as done
+            detector.save(temporary)
         return metrics
     finally:
         if hasattr(source, "close"):
             source.close()
-
-
-def configure_parser(parser: argparse.ArgumentParser):
-    """Arguments of ``stadnet train-static``."""
-    parser.add_argument("data", type=Path, metavar="DATA",
-                        help="folder with one sub-folder of images per class, or a features HDF5 with static labels")
-    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
-    parser.add_argument("--input-size", type=int, default=224, help="crop side in pixels, >= 75 (default: 224)")
-    parser.add_argument("--weights", default="imagenet", metavar="imagenet|none|PATH",
-                        help="initial weights (default: imagenet, downloaded by Keras on first use)")
-    parser.add_argument("--epochs", type=int, default=10, help="training epochs (default: 10)")
-    parser.add_argument("--batch-size", type=int, default=32, help="crops per batch (default: 32)")
-    parser.add_argument("--learning-rate", type=float, default=1e-4, help="Adam learning rate (default: 1e-4)")
-    parser.add_argument("--validation-split", type=float, default=0.2,
-                        help="held-out fraction when the data has no valid split (default: 0.2)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    parser.add_argument("--flip", action="store_true", help="also mirror crops horizontally (off: left/right matters)")
-    parser.add_argument("--no-augment", action="store_true", help="no augmentation")
-    parser.add_argument("--max-rotation", type=float, default=15.0, help="rotation range in degrees (default: 15)")
-    parser.add_argument("--bn-recalibration-batches", type=int, default=50,
-                        help="batches over which BatchNorm statistics are re-estimated after training (0: off)")
-    parser.add_argument("--run-eagerly", action="store_true",
-                        help="no graph tracing (quicker for a few tiny steps, slower for real training)")
-
-
-def run(args) -> int:
-    """Runs ``stadnet train-static``; returns the exit status."""
-    weights = None if str(args.weights).lower() == "none" else args.weights
-    metrics = train_static_detector(
-        args.data,
-        args.out,
-        input_size=args.input_size,
-        weights=weights,
-        epochs=args.epochs,
-        batch_size=args.batch_size,
-        learning_rate=args.learning_rate,
-        validation_split=args.validation_split,
-        seed=args.seed,
-        augment=not args.no_augment,
-        flip=args.flip,
-        max_rotation=args.max_rotation,
-        verbose=2,
-        run_eagerly=args.run_eagerly,
-        bn_recalibration_batches=args.bn_recalibration_batches,
-    )
-    print(
-        f"{metrics['evaluated_on']} accuracy {metrics['accuracy']:.1%} on {metrics['num_evaluated']} crops "
-        f"({metrics['num_train']} trained); wrote {Path(args.out) / 'static_detector.keras'}, metrics.json, "
-        "confusion.csv, confusion.png"
-    )
-    return 0

@@ -13,12 +13,13 @@ hand embeddings (`stadnet embed`):
    the `valid` split.
 
 All stages share one global epoch counter (0-based in `history.csv`). The run directory
-(`RUN/`) holds:
+(`RUN/`) is written through :class:`~stadnet_keras.training.run_directory.RunDirectory`,
+the contract its readers (evaluate, predict, stream, notebooks, benchmarks) share:
 
 - `config.yaml` (resolved config), `run.json` (`seed`, `version`, `git_commit`,
   `started`, `command`, `resumed`), `data.json` (files used, `pose_mean` / `pose_std`,
-  `layout`, the file `attributes`, sample counts, the pre-training classes),
-  `class_names.json`;
+  `layout`, the file `attributes` with its provenance, sample counts, the pre-training
+  classes), `class_names.json`;
 - `history.csv`: `epoch,phase,loss,accuracy,val_loss,val_accuracy,lr`, one row per epoch;
 - `checkpoints/last.keras` (every epoch, with the optimizer state),
   `checkpoints/best.keras` (best `val_accuracy` of the transfer phases),
@@ -38,12 +39,7 @@ loaded and compiled inside `strategy.scope()`, and only the chief writes files.
 from __future__ import annotations
 
 import copy
-import csv
-import io
-import json
 import os
-import shutil
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
@@ -53,7 +49,6 @@ import keras
 import numpy as np
 
 from stadnet_keras.config import StaDNetConfig
-from stadnet_keras.io import atomic_path, atomic_write_text
 from stadnet_keras.training.phases import (
     PRETRAIN,
     Phase,
@@ -62,25 +57,15 @@ from stadnet_keras.training.phases import (
     make_optimizer,
     phase_boundaries,
     phase_schedule,
+    set_phase_trainable,
 )
+from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, read_history
 
-HISTORY_COLUMNS = ("epoch", "phase", "loss", "accuracy", "val_loss", "val_accuracy", "lr")
-
-
-# --------------------------------------------------------------------------- run metadata
-def git_commit(directory=None) -> str:
-    """`git rev-parse HEAD` of the package's checkout, or `"unknown"`."""
-    directory = Path(directory) if directory else Path(__file__).resolve().parent
-    try:
-        result = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=directory, capture_output=True, text=True, timeout=10, check=False
-        )
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    commit = result.stdout.strip()
-    return commit if result.returncode == 0 and commit else "unknown"
+__all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "is_chief", "load_training_data", "make_dataset",
+           "make_strategy", "read_history", "schedule_for", "train"]
 
 
+# --------------------------------------------------------------------------- distribution
 def make_strategy(name: str = "default"):
     """The `tf.distribute` strategy named by `training.strategy`."""
     import tensorflow as tf
@@ -106,16 +91,6 @@ def is_chief(strategy) -> bool:
         spec = resolver.cluster_spec().as_dict() if hasattr(resolver, "cluster_spec") else {}
         return "chief" not in spec and int(task_id or 0) == 0
     return False
-
-
-def _write_json(path, value) -> None:
-    atomic_write_text(path, json.dumps(value, indent=2, sort_keys=False) + "\n")
-
-
-def _save_model(model, path) -> None:
-    """`model.save` through a temporary `.keras` file and a rename."""
-    with atomic_path(path) as temporary:
-        model.save(temporary, overwrite=True)
 
 
 # --------------------------------------------------------------------------- data
@@ -179,24 +154,13 @@ def _check_dim(path, key, configured, found):
     return int(found)
 
 
-def _plain(value):
-    """JSON fallback for NumPy values in file attributes."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, bytes):
-        return value.decode("utf-8", "replace")
-    return str(value)
-
-
 def load_training_data(config: StaDNetConfig, files) -> TrainingData:
     """Inspect the embeddings file(s) and choose the samples of every stage.
 
     Raises `ValueError` naming the file when shapes disagree with the config, class
     names differ between files, or a stage would have no samples.
     """
-    from stadnet_keras.data.hdf5 import SampleFile, check_file
+    from stadnet_keras.data.hdf5 import SampleFile
     from stadnet_keras.data.readers import holdout_indices, select_indices
     from stadnet_keras.data.records import top_classes
 
@@ -205,18 +169,13 @@ def load_training_data(config: StaDNetConfig, files) -> TrainingData:
     class_names, shapes, pose_stats, first_attrs = None, None, None, None
     labels_per_file, splits_per_file = [], []
     for path in files:
-        attrs = check_file(path, kind="embeddings")
-        if first_attrs is None:
-            first_attrs = {key: value for key, value in attrs.items() if key not in ("pose_mean", "pose_std", "class_names")}
-        with SampleFile(path) as data:
-            handle = data.handle
-            file_shapes = (
-                int(handle["left_embedding"].shape[1]),
-                int(handle["left_embedding"].shape[2]),
-                int(handle["pose"].shape[2]),
-            )
+        with SampleFile(path, kind="embeddings") as data:  # checks the schema and the provenance
+            attrs = data.attrs
+            file_shapes = data.sample_shape("left_embedding") + data.sample_shape("pose")[1:]
             labels_per_file.append(data.labels.astype(np.int64))
             splits_per_file.append(np.asarray(data.splits).astype(str))
+        if first_attrs is None:
+            first_attrs = {key: value for key, value in attrs.items() if key not in ("pose_mean", "pose_std", "class_names")}
         names = list(attrs.get("class_names") or [])
         if class_names is None:
             class_names, shapes = names, file_shapes
@@ -226,8 +185,7 @@ def load_training_data(config: StaDNetConfig, files) -> TrainingData:
             raise ValueError(f"{path}: sample shapes (T, D, P)={file_shapes} differ from {files[0]}'s {shapes}. Received: {file_shapes}")
         has_train = bool(np.any(splits_per_file[-1] == data_config.train_split))
         if pose_stats is None or (has_train and not pose_stats[2]):
-            if "pose_mean" in attrs and "pose_std" in attrs:
-                pose_stats = (np.asarray(attrs["pose_mean"], np.float32), np.asarray(attrs["pose_std"], np.float32), has_train)
+            pose_stats = (np.asarray(attrs["pose_mean"], np.float32), np.asarray(attrs["pose_std"], np.float32), has_train)
     first = files[0]
     sequence_length = _check_dim(first, "model.sequence_length", config.model.sequence_length, shapes[0])
     embedding_dim = _check_dim(first, "model.embedding_dim", config.model.embedding_dim, shapes[1])
@@ -235,10 +193,7 @@ def load_training_data(config: StaDNetConfig, files) -> TrainingData:
     all_labels = np.concatenate(labels_per_file)
     if not class_names:
         class_names = [str(index) for index in range(int(all_labels.max(initial=-1)) + 1)]
-    if pose_stats is None:
-        pose_mean, pose_std = np.zeros(pose_dim, np.float32), np.ones(pose_dim, np.float32)
-    else:
-        pose_mean, pose_std = pose_stats[0], pose_stats[1]
+    pose_mean, pose_std = pose_stats[0], pose_stats[1]
 
     train = [select_indices(path, split=data_config.train_split) for path in files]
     valid = [select_indices(path, split=data_config.valid_split) for path in files]
@@ -264,7 +219,7 @@ def load_training_data(config: StaDNetConfig, files) -> TrainingData:
         train=train,
         valid=valid,
         valid_source=valid_source,
-        attributes=json.loads(json.dumps(first_attrs, default=_plain)),
+        attributes=first_attrs,
     )
     pretrain = training.pretrain
     if pretrain.enabled and pretrain.epochs > 0 and not training.init_from:
@@ -335,7 +290,7 @@ def make_dataset(files, indices_per_file, batch_size, classes=None, shuffle=True
     return dataset
 
 
-# --------------------------------------------------------------------------- run directory
+# --------------------------------------------------------------------------- schedule
 def schedule_for(config: StaDNetConfig) -> list[Phase]:
     """The run's stages: `pretrain` (when it runs) then the four transfer phases."""
     training = config.training
@@ -343,31 +298,6 @@ def schedule_for(config: StaDNetConfig) -> list[Phase]:
     if training.pretrain.enabled and training.pretrain.epochs > 0 and not training.init_from:
         stages.append(Phase(PRETRAIN, int(training.pretrain.epochs)))
     return stages + phase_schedule(training.phases)
-
-
-def read_history(path) -> list[dict]:
-    """Rows of `history.csv` as dicts (`epoch` int, metrics float, empty = None)."""
-    path = Path(path)
-    if not path.exists():
-        return []
-    rows = []
-    with path.open(newline="") as stream:
-        for row in csv.DictReader(stream):
-            parsed = {"epoch": int(row["epoch"]), "phase": row["phase"]}
-            for key in HISTORY_COLUMNS[2:]:
-                value = row.get(key, "")
-                parsed[key] = float(value) if value not in ("", None) else None
-            rows.append(parsed)
-    return rows
-
-
-def _history_text(rows) -> str:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=HISTORY_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({key: ("" if row.get(key) is None else row.get(key)) for key in HISTORY_COLUMNS})
-    return buffer.getvalue()
 
 
 def _metric(logs, name):
@@ -389,22 +319,22 @@ class RunRecorder(keras.callbacks.Callback):
     then `state.json` (the commit point of the epoch for `--resume`).
 
     Args:
-        run_dir: the run directory.
+        run: the :class:`RunDirectory` (or its path).
         schedule: `[(phase, start_epoch, end_epoch), ...]` of the whole run.
         state: the state dict (updated in place and written).
         checkpoint: a `CheckpointConfig`.
         chief: write files (False on non-chief workers).
     """
 
-    def __init__(self, run_dir, schedule, state, checkpoint, chief=True):
+    def __init__(self, run, schedule, state, checkpoint, chief=True):
         super().__init__()
-        self.run_dir = Path(run_dir)
+        self.run = run if isinstance(run, RunDirectory) else RunDirectory(run)
         self.names = [stage[0] for stage in schedule]
         self.state = state
         self.checkpoint = checkpoint
         self.chief = chief
         self.phase = None
-        self.rows = read_history(self.run_dir / "history.csv")
+        self.rows = self.run.history()
 
     def set_phase(self, phase, index):
         self.phase = phase
@@ -422,18 +352,17 @@ class RunRecorder(keras.callbacks.Callback):
         }
         self.rows = [item for item in self.rows if item["epoch"] < epoch] + [row]
         if self.chief:
-            checkpoints = self.run_dir / "checkpoints"
             if self.checkpoint.save_last:
-                _save_model(self.model, checkpoints / "last.keras")
+                self.run.save_model(self.model, RunDirectory.LAST)
             monitored = _metric(logs, self.checkpoint.monitor)
             if self.phase != PRETRAIN and self.checkpoint.save_best and monitored is not None:
                 best = self.state.get("best")
                 better = best is None or (monitored > best if self.checkpoint.mode == "max" else monitored < best)
                 if better:
-                    _save_model(self.model, checkpoints / "best.keras")
+                    self.run.save_model(self.model, RunDirectory.BEST)
                     self.state["best"] = monitored
                     self.state["best_epoch"] = int(epoch)
-            atomic_write_text(self.run_dir / "history.csv", _history_text(self.rows))
+            self.run.write_history(self.rows)
         self.state.update(
             phase=self.phase,
             phase_index=self.names.index(self.phase),
@@ -441,7 +370,7 @@ class RunRecorder(keras.callbacks.Callback):
             updated=time.strftime("%Y-%m-%dT%H:%M:%S"),
         )
         if self.chief:
-            _write_json(self.run_dir / "state.json", self.state)
+            self.run.write_state(self.state)
 
 
 def _model_targets_as_dict(model) -> bool:
@@ -476,6 +405,76 @@ def _load_model(path, compile=True):
     return keras.saving.load_model(os.fspath(path), compile=compile, safe_mode=True)
 
 
+def _resume_model(run: RunDirectory, state: dict, config: StaDNetConfig):
+    """`(model, optimizer)` of `checkpoints/last.keras`, the optimizer that of the phase it stopped in.
+
+    A :class:`~stadnet_keras.models.stadnet.StaDNetHead` is rebuilt from its constructor
+    arguments, which leave out the per-layer trainability of the phase it was saved in.
+    So the phase's trainability is set again and a fresh optimizer is built on exactly
+    those variables before the checkpoint's optimizer state (iterations, Adam moments)
+    is loaded into it from the same file: the learning-rate decay continues where the
+    interrupted run stopped.
+    """
+    training = config.training
+    model = _load_model(run.file(RunDirectory.LAST), compile=False)
+    phase = state.get("phase")
+    if phase is None:
+        return model, None
+    set_phase_trainable(model, phase, train_cnn=training.train_cnn)
+    if phase == PRETRAIN:
+        optimizer = make_optimizer(training.pretrain.learning_rate, training.pretrain.decay)
+    else:
+        optimizer = make_optimizer(training.learning_rate, training.decay)
+    model.compile(optimizer=optimizer, loss="sparse_categorical_crossentropy", metrics=["accuracy"])
+    optimizer.build(model.trainable_variables)
+    model.load_weights(os.fspath(run.file(RunDirectory.LAST)))
+    return model, optimizer
+
+
+def _write_run_files(run: RunDirectory, config: StaDNetConfig, data: TrainingData, strategy, resume: bool,
+                     completed: int, command: str) -> None:
+    """The files a run holds before its first epoch: config, provenance, class names,
+    the detector copy, data.json and the history (cut to the committed epochs on resume)."""
+    run.create()
+    run.write_config(config)
+    run.write_provenance(int(config.training.seed), command, config.training.strategy,
+                         int(strategy.num_replicas_in_sync), resume_epoch=completed if resume else None)
+    run.write_class_names(data.class_names)
+    pretrain_info = None
+    if data.pretrain_classes is not None:
+        pretrain_info = {
+            "top_k": len(data.pretrain_classes),
+            "classes": data.pretrain_classes,
+            "class_names": [data.class_names[label] for label in data.pretrain_classes],
+            "train_samples": int(sum(len(item) for item in data.pretrain_train)),
+            "valid_samples": int(sum(len(item) for item in data.pretrain_valid)),
+            "validation_fraction": config.data.validation_fraction,
+        }
+    detector = config.data.static_detector
+    if detector:
+        run.copy_static_detector(Path(detector).expanduser())
+    run.write_data({
+        "embeddings": [os.fspath(path) for path in data.files],
+        "features": config.data.features,
+        "static_detector": os.fspath(Path(detector).expanduser().resolve()) if detector else None,
+        "num_classes": data.num_classes,
+        "sequence_length": data.sequence_length,
+        "embedding_dim": data.embedding_dim,
+        "pose_dim": data.pose_dim,
+        "layout": data.attributes["layout"],
+        "attributes": data.attributes,
+        "pose_mean": [float(value) for value in data.pose_mean],
+        "pose_std": [float(value) for value in data.pose_std],
+        "train_split": config.data.train_split,
+        "valid_source": data.valid_source,
+        "train_samples": int(sum(len(item) for item in data.train)),
+        "valid_samples": int(sum(len(item) for item in data.valid)),
+        "pretrain": pretrain_info,
+    })
+    # on resume, rows after the last committed epoch belong to an interrupted epoch
+    run.write_history([row for row in run.history() if row["epoch"] < completed] if resume else [])
+
+
 # --------------------------------------------------------------------------- train
 def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None, callbacks=None, command=None) -> dict:
     """Run (or resume) a training run into `run_dir`.
@@ -501,24 +500,24 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     train(load_config("demo"), "runs/demo", embeddings="embeddings.h5")
     ```
     """
-    from stadnet_keras import __version__
     from stadnet_keras.models.stadnet import replace_classifier
 
-    run_dir = Path(run_dir)
-    state_path = run_dir / "state.json"
-    last_path = run_dir / "checkpoints" / "last.keras"
+    run = RunDirectory(run_dir)
+    run_dir = run.path
     if embeddings is not None:
         config = copy.deepcopy(config)
         items = [embeddings] if isinstance(embeddings, (str, os.PathLike)) else list(embeddings)
         config.data.embeddings = [os.fspath(item) for item in items]
+    state = run.state()
     if resume:
-        if not state_path.exists():
+        if state is None:
             raise ValueError(f"{run_dir}: nothing to resume (no state.json). Received: --resume")
-        state = json.loads(state_path.read_text())
-        if state.get("epoch", 0) > 0 and not last_path.exists():
-            raise ValueError(f"{last_path}: checkpoint missing, cannot resume. Received: state epoch {state.get('epoch')}")
+        if state.get("epoch", 0) > 0 and not run.file(RunDirectory.LAST).exists():
+            raise ValueError(
+                f"{run.file(RunDirectory.LAST)}: checkpoint missing, cannot resume. Received: state epoch {state.get('epoch')}"
+            )
     else:
-        if state_path.exists():
+        if state is not None:
             raise ValueError(
                 f"{run_dir}: already holds a run (state.json); use --resume or another --run. Received: {run_dir}"
             )
@@ -542,74 +541,14 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
         raise ValueError(f"{training.init_from}: init_from model not found. Received: training.init_from={training.init_from}")
 
     if chief:
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "checkpoints").mkdir(exist_ok=True)
-        atomic_write_text(run_dir / "config.yaml", config.to_yaml())
-        run_info_path = run_dir / "run.json"
-        now = time.strftime("%Y-%m-%dT%H:%M:%S")
-        command_text = command if command is not None else " ".join(sys.argv)
-        if resume and run_info_path.exists():
-            run_info = json.loads(run_info_path.read_text())
-            run_info.setdefault("resumed", []).append({"at": now, "epoch": completed, "command": command_text})
-        else:
-            run_info = {
-                "seed": int(training.seed),
-                "version": __version__,
-                "git_commit": git_commit(),
-                "started": now,
-                "command": command_text,
-                "strategy": training.strategy,
-                "replicas": int(strategy.num_replicas_in_sync),
-                "resumed": [],
-            }
-        _write_json(run_info_path, run_info)
-        _write_json(run_dir / "class_names.json", data.class_names)
-        pretrain_info = None
-        if data.pretrain_classes is not None:
-            pretrain_info = {
-                "top_k": len(data.pretrain_classes),
-                "classes": data.pretrain_classes,
-                "class_names": [data.class_names[label] for label in data.pretrain_classes],
-                "train_samples": int(sum(len(item) for item in data.pretrain_train)),
-                "valid_samples": int(sum(len(item) for item in data.pretrain_valid)),
-                "validation_fraction": config.data.validation_fraction,
-            }
-        if detector:
-            if not (run_dir / "static_detector.keras").exists():
-                shutil.copy2(detector_path, run_dir / "static_detector.keras")
-        _write_json(
-            run_dir / "data.json",
-            {
-                "embeddings": [os.fspath(path) for path in data.files],
-                "features": config.data.features,
-                "static_detector": os.fspath(Path(detector).expanduser().resolve()) if detector else None,
-                "num_classes": data.num_classes,
-                "sequence_length": data.sequence_length,
-                "embedding_dim": data.embedding_dim,
-                "pose_dim": data.pose_dim,
-                "layout": data.attributes.get("layout", "paper"),
-                "attributes": data.attributes,
-                "pose_mean": [float(value) for value in data.pose_mean],
-                "pose_std": [float(value) for value in data.pose_std],
-                "train_split": config.data.train_split,
-                "valid_source": data.valid_source,
-                "train_samples": int(sum(len(item) for item in data.train)),
-                "valid_samples": int(sum(len(item) for item in data.valid)),
-                "pretrain": pretrain_info,
-            },
-        )
-        if not resume:
-            atomic_write_text(run_dir / "history.csv", _history_text([]))
-        else:  # rows after the last committed epoch belong to an interrupted epoch
-            rows = [row for row in read_history(run_dir / "history.csv") if row["epoch"] < completed]
-            atomic_write_text(run_dir / "history.csv", _history_text(rows))
+        _write_run_files(run, config, data, strategy, resume, completed,
+                         command if command is not None else " ".join(sys.argv))
 
     # ---------------------------------------------------------------- model
     resume_optimizer = None
     with strategy.scope():
         if completed > 0:
-            model = _load_model(last_path, compile=True)
-            resume_optimizer = getattr(model, "optimizer", None)
+            model, resume_optimizer = _resume_model(run, state, config)
         elif schedule and schedule[0].name == PRETRAIN:
             model = _build_head(config, data, len(data.pretrain_classes))
         elif training.init_from:
@@ -620,7 +559,7 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
             model = _build_head(config, data, data.num_classes)
             state["transferred"] = True
 
-    recorder = RunRecorder(run_dir, bounds, state, training.checkpoint, chief=chief)
+    recorder = RunRecorder(run, bounds, state, training.checkpoint, chief=chief)
     extra = list(callbacks or [])
     boundaries = []
     finished = True
@@ -655,7 +594,7 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     # ---------------------------------------------------------------- transfer + phases
     if finished and not state.get("transferred"):
         if chief:
-            _save_model(model, run_dir / "checkpoints" / "pretrain.keras")
+            run.save_model(model, RunDirectory.PRETRAIN)
         with strategy.scope():
             model = replace_classifier(model, data.num_classes)
         state["transferred"] = True
@@ -683,17 +622,15 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     state["epoch"] = max(completed, int(state.get("epoch", 0)))
     state["finished"] = bool(finished and completed >= (bounds[-1][2] if bounds else 0))
     if chief:
-        best = run_dir / "checkpoints" / "best.keras"
-        if config.training.checkpoint.export == "best" and best.exists():
-            with atomic_path(run_dir / "head.keras") as temporary:
-                shutil.copyfile(best, temporary)
+        if config.training.checkpoint.export == "best" and run.file(RunDirectory.BEST).exists():
+            run.export_head()
         else:
-            _save_model(model, run_dir / "head.keras")
-        _write_json(state_path, state)
+            run.export_head(model)
+        run.write_state(state)
     return {
         "run_dir": run_dir,
         "epoch": completed,
-        "history": read_history(run_dir / "history.csv"),
+        "history": run.history(),
         "boundaries": boundaries,
         "finished": state["finished"],
         "best": state.get("best"),

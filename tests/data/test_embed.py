@@ -10,6 +10,7 @@ import pytest
 from stadnet_keras import cli
 from stadnet_keras.data import embed as embed_module
 from stadnet_keras.data.embed import embed_features, embed_frames
+from stadnet_keras.data.hdf5 import check_file, provenance, read_attributes
 from tests.keras_helpers import TINY_EMBEDDING_DIM, TINY_IMAGE_SIZE, TINY_NUM_STATIC, predict, tiny_static_detector
 
 COUNT, STEPS, SIZE = 4, 3, TINY_IMAGE_SIZE
@@ -17,7 +18,9 @@ EMBEDDING_DATASETS = ("left_embedding", "right_embedding", "static_left", "stati
 
 
 def write_features(path, seed=0):
-    """A small features file following DESIGN §7 (absent hands = zero crops)."""
+    """A small features file through the schema's writer (absent hands = zero crops)."""
+    from stadnet_keras.data.hdf5 import features_writer
+
     rng = np.random.default_rng(seed)
     left = rng.integers(0, 256, (COUNT, STEPS, SIZE, SIZE, 3), dtype=np.uint8)
     right = rng.integers(0, 256, (COUNT, STEPS, SIZE, SIZE, 3), dtype=np.uint8)
@@ -29,25 +32,18 @@ def write_features(path, seed=0):
     right[present[..., 1] == 0] = 0
     pose = rng.normal(size=(COUNT, STEPS, 129)).astype("float32")
     pose[3, 2] = 0
-    with h5py.File(path, "w") as handle:
-        handle["pose"] = pose
-        handle["left"] = left
-        handle["right"] = right
-        handle["hand_present"] = present
-        handle["label"] = np.arange(COUNT, dtype=np.int32)
-        handle["length"] = np.array([3, 3, 3, 2], np.int16)
-        handle["video"] = np.array([f"train/v{index}.avi" for index in range(COUNT)], dtype=h5py.string_dtype())
-        handle["split"] = np.array(["train", "train", "valid", "test"], dtype=h5py.string_dtype())
-        handle["static_left"] = rng.integers(-1, 3, (COUNT, STEPS)).astype(np.int16)
-        handle["static_right"] = rng.integers(-1, 3, (COUNT, STEPS)).astype(np.int16)
-        handle.attrs["kind"] = "features"
-        handle.attrs["T"] = STEPS
-        handle.attrs["S"] = SIZE
-        handle.attrs["fps"] = 10.0
-        handle.attrs["class_names"] = json.dumps(["a", "b", "c", "d"])
-        handle.attrs["static_class_names"] = json.dumps(["x", "y", "z"])
-        handle.attrs["pose_mean"] = np.zeros(129, np.float32)
-        handle.attrs["pose_std"] = np.ones(129, np.float32)
+    arrays = {
+        "pose": pose, "left": left, "right": right, "hand_present": present,
+        "label": np.arange(COUNT, dtype=np.int32), "length": np.array([3, 3, 3, 2], np.int16),
+        "video": [f"train/v{index}.avi" for index in range(COUNT)], "split": ["train", "train", "valid", "test"],
+        "fps": np.full(COUNT, 10.0, np.float32),
+        "static_left": rng.integers(-1, 3, (COUNT, STEPS)).astype(np.int16),
+        "static_right": rng.integers(-1, 3, (COUNT, STEPS)).astype(np.int16),
+    }
+    with features_writer(path, COUNT, SIZE, ["a", "b", "c", "d"], sequence_length=STEPS, fps=10.0, static_labels=True,
+                         dataset="praxis", synthetic=True, split_scheme="paper",
+                         static_class_names=["x", "y", "z"]) as writer:
+        writer.write_block(0, **arrays)
     return {"left": left, "right": right, "present": present, "pose": pose}
 
 
@@ -81,6 +77,7 @@ def reference(detector, features, tmp_path_factory):
 
 
 def test_embeddings_are_the_detector_outputs_and_zero_for_absent_hands(detector, features, reference):
+    """Also: the file is the embeddings schema, with the features file's provenance."""
     arrays = features[1]
     data, attrs = read_all(reference)
     assert data["left_embedding"].shape == (COUNT, STEPS, TINY_EMBEDDING_DIM)
@@ -107,6 +104,12 @@ def test_embeddings_are_the_detector_outputs_and_zero_for_absent_hands(detector,
     assert json.loads(attrs["static_label_class_names"]) == ["x", "y", "z"]
     assert attrs["done"] == COUNT and bool(attrs["complete"])
     assert not reference.with_name(reference.name + ".partial").exists()
+    # provenance: the features file's, plus the detector and the source file
+    origin = provenance(read_attributes(reference), reference)
+    assert (origin["dataset"], origin["synthetic"], origin["split_scheme"]) == ("praxis", True, "paper")
+    assert origin["crop_size"] == SIZE and origin["layout"] == "paper"
+    assert origin["detector"] == f"<model {detector.name}>" and origin["source_features"] == str(features[0].resolve())
+    check_file(reference, kind="embeddings")
 
 
 def test_embed_frames_batches_do_not_change_results(detector, features):
@@ -185,17 +188,34 @@ def test_command_line_with_saved_detector(detector, features, reference, tmp_pat
     assert "already complete" in capsys.readouterr().out
 
 
+def test_a_partial_file_of_other_inputs_is_refused(detector, features, tmp_path):
+    out = tmp_path / "embeddings.h5"
+    embed_features(features[0], detector, out, batch_size=4, stop_after=1, progress=False, detector_label="a.keras")
+    with pytest.raises(ValueError, match=r"started with other inputs.*Received: detector='a.keras', not 'b.keras'"):
+        embed_features(features[0], detector, out, batch_size=4, progress=False, detector_label="b.keras")
+    assert out.with_name(out.name + ".partial").exists() and not out.exists()
+    result = embed_features(features[0], detector, out, batch_size=4, progress=False, detector_label="b.keras",
+                            overwrite=True)
+    assert result["complete"] and result["frames_embedded"] + result["frames_absent"] == 2 * COUNT * STEPS
+
+
 def test_bad_inputs(detector, tmp_path):
+    from stadnet_keras.data.hdf5 import features_writer, features_schema
+
     path = tmp_path / "features.h5"
-    with h5py.File(path, "w") as handle:
-        handle["left"] = np.zeros((1, 2, 80, 80, 3), np.uint8)
-        handle["right"] = np.zeros((1, 2, 80, 80, 3), np.uint8)
-        handle["pose"] = np.zeros((1, 2, 129), np.float32)
+    schema = features_schema(2, 80)
+    with features_writer(path, 1, 80, ["a"], sequence_length=2) as writer:
+        writer.write(0, **{name: "x" if dtype == "str" else np.zeros(shape, dtype) for name, (shape, dtype) in schema.items()})
     with pytest.raises(ValueError, match="80×80.*Received"):
         embed_features(path, detector, tmp_path / "out.h5", progress=False)
     with h5py.File(path, "a") as handle:
+        handle.attrs["format_version"] = 1  # written before the provenance attributes
+    with pytest.raises(ValueError, match=r"older stadnet-keras.*re-run `stadnet prepare`.*Received: format_version=1"):
+        embed_features(path, detector, tmp_path / "out.h5", progress=False)
+    with h5py.File(path, "a") as handle:
         del handle["pose"]
-    with pytest.raises(ValueError, match="'pose' is missing"):
+    with pytest.raises(ValueError, match=r"missing datasets \['pose'\]"):
         embed_features(path, detector, tmp_path / "out.h5", progress=False)
     with pytest.raises(FileNotFoundError):
         embed_features(tmp_path / "missing.h5", detector, tmp_path / "out.h5", progress=False)
+    assert not (tmp_path / "out.h5").exists() and not (tmp_path / "out.h5.partial").exists()

@@ -8,7 +8,7 @@ import pytest
 from stadnet_keras.data.hdf5 import check_file, read_all
 from stadnet_keras.data.isogd import load_isogd
 from stadnet_keras.data.merge import merge_files
-from stadnet_keras.data.prepare import PrepareConfig, parts_directory, prepare_dataset, read_failures
+from stadnet_keras.data.prepare import PrepareConfig, parts_directory, prepare_dataset, read_failures, source_provenance
 from stadnet_keras.data.sequences import valid_mask
 from stadnet_keras.data.synthetic import STATIC_CLASS_NAMES
 from stadnet_keras.video import video_info
@@ -57,6 +57,8 @@ def test_prepare_content(synth_set, reference):
     data = read_all(result.out)
     assert data["pose"].shape == (8, 40, 129) and data["left"].shape == (8, 40, SIZE, SIZE, 3)
     assert attrs["S"] == SIZE and attrs["T"] == 40 and attrs["class_names"] == synth_set.class_names
+    # provenance, stated by the writer (no data-source description given here: a custom set)
+    assert (attrs["dataset"], attrs["synthetic"], attrs["split_scheme"], attrs["crop_size"]) == ("custom", False, "official", SIZE)
     assert data["video"].tolist() == [r.video for r in records]
     assert data["label"].tolist() == [r.label for r in records]
     assert data["split"].tolist() == ["train"] * 4 + ["valid"] * 4
@@ -212,7 +214,8 @@ def test_failures_recorded_and_the_rest_finished(synth_set, tmp_path):
 def test_cli_sources_classes_and_selection(synth_set, tmp_path):
     import argparse
 
-    from stadnet_keras.data.prepare import configure_parser, load_records
+    from stadnet_keras.commands.prepare import configure_parser
+    from stadnet_keras.data.prepare import load_records
 
     parser = argparse.ArgumentParser()
     configure_parser(parser)
@@ -246,3 +249,19 @@ def test_cli_sources_classes_and_selection(synth_set, tmp_path):
     assert description["manifest"] == str(tmp_path / "f.manifest.csv")
     with pytest.raises(ValueError, match="data source"):
         load_records(parser.parse_args(["--out", "f.h5"]))
+
+
+def test_source_provenance_is_stated_from_the_data_source(tmp_path):
+    """dataset / synthetic / split_scheme of a features file, from what prepare reads."""
+    synth = tmp_path / "synth"
+    synth.mkdir()
+    (synth / "synth.json").write_text("{}")  # what `stadnet synth` writes beside its set
+    assert source_provenance({"kind": "isogd", "root": str(synth), "split": "paper"}) == {
+        "dataset": "chalearn", "synthetic": True, "split_scheme": "paper"}
+    assert source_provenance({"kind": "isogd", "root": str(tmp_path / "IsoGD"), "split": "official"}) == {
+        "dataset": "chalearn", "synthetic": False, "split_scheme": "official"}
+    assert source_provenance({"kind": "manifest", "path": str(synth / "manifest.csv")}) == {
+        "dataset": "custom", "synthetic": True, "split_scheme": "official"}
+    assert source_provenance({"kind": "manifest", "path": str(synth / "m.csv"), "dataset": "praxis", "synthetic": False,
+                              "split": "paper"}) == {"dataset": "praxis", "synthetic": False, "split_scheme": "paper"}
+    assert source_provenance({}) == {"dataset": "custom", "synthetic": False, "split_scheme": "official"}

@@ -254,14 +254,15 @@ def test_bundle_save_load_round_trip(tmp_path, monkeypatch):
 def test_train_command_writes_models_and_metrics_and_resumes(tmp_path, capsys):
     import argparse
 
+    from stadnet_keras.commands import train_depth as train_command
     from stadnet_keras.depth import train as train_module
 
     parser = argparse.ArgumentParser()
-    train_module.configure_parser(parser)
+    train_command.configure_parser(parser)
     out = tmp_path / "run"
     args = parser.parse_args(["--synthetic", "600", "--out", str(out), "--epochs", "2", "--batch-size", "64",
                               "--hidden-units", "4,4,4,4,4,4,4,4", "--seed", "2"])
-    assert train_module.run(args) == 0
+    assert train_command.run(args) == 0
     document = json.loads((out / "metrics.json").read_text())
     assert document["command"] == (
         f"stadnet train-depth --synthetic 600 --out {out} --epochs 2 --seed 2 --batch-size 64 "

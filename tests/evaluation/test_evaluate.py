@@ -1,16 +1,23 @@
-"""evaluate_run on a tiny fake run directory built here; metrics equal those from model.predict."""
+"""evaluate_run on a tiny run directory built here; metrics equal those from model.predict.
+
+The run is written through ``RunDirectory``'s write side and the embeddings through the
+schema's one writer (``embeddings_writer``) with explicit provenance attributes, which
+decide the paper table, the synthetic note and the split named in the results.
+"""
 
 import argparse
 import csv
 import json
 
 import h5py
-import keras
 import numpy as np
 import pytest
 
-from stadnet_keras.evaluation import cli as evaluate_cli
+from stadnet_keras.commands import evaluate as evaluate_command
+from stadnet_keras.data.hdf5 import base_attributes, embeddings_writer
 from stadnet_keras.evaluation import evaluate
+from stadnet_keras.models.stadnet import build_stadnet_head
+from stadnet_keras.training.run_directory import RunDirectory
 
 T, DIM, NUM_CLASSES, NUM_STATIC = 4, 8, 6, 10
 INPUTS = ("left_embedding", "right_embedding", "pose")
@@ -18,20 +25,38 @@ INPUTS = ("left_embedding", "right_embedding", "pose")
 SPLITS = ["train", "valid", "test", "test", "valid", "train", "test"] * 6  # 42 videos, 18 test
 CLASS_NAMES = [f"gesture_{index}" for index in range(NUM_CLASSES)]
 HISTORY = [("head", 3), ("last_rnn", 2), ("all_rnn", 2), ("all", 3)]
+#: how the fixture's embeddings were made (its provenance attributes)
+PROVENANCE = {"dataset": "chalearn", "synthetic": True, "split_scheme": "paper"}
 
 
 def _tiny_head():
-    inputs = {name: keras.Input(shape=(T, DIM), name=name) for name in INPUTS}
-    fused = keras.layers.Concatenate(name="fusion")([inputs[name] for name in INPUTS])
-    pooled = keras.layers.GlobalAveragePooling1D(name="pool")(fused)
-    outputs = keras.layers.Dense(
-        NUM_CLASSES, activation="softmax", name="dynamic_gesture",
-        kernel_initializer=keras.initializers.RandomNormal(stddev=2.0, seed=1),
-    )(pooled)
-    return keras.Model([inputs[name] for name in INPUTS], outputs, name="tiny_head")
+    """A real StaDNetHead (pose z-scored inside) whose classifier gives confident, varied outputs."""
+    head = build_stadnet_head(NUM_CLASSES, sequence_length=T, embedding_dim=DIM, pose_dim=DIM, pose_units=4,
+                              fusion_units=8, rnn_units=(4,), dynamic_units=4, pose_mean=np.full(DIM, 0.1),
+                              pose_std=np.full(DIM, 2.0))
+    classifier = head.get_layer("dynamic_gesture")
+    classifier.kernel.assign(np.random.default_rng(1).normal(scale=3.0, size=tuple(classifier.kernel.shape)))
+    return head
 
 
-def _write_embeddings(path, model, rng):
+def write_embeddings(path, arrays, labels, splits=SPLITS, **origin):
+    """An embeddings file through ``embeddings_writer`` with the provenance ``origin``."""
+    count = len(splits)
+    features_attrs = {**base_attributes("features", T, 75, "paper", CLASS_NAMES, fps=10.0, **{**PROVENANCE, **origin}),
+                      "pose_mean": np.zeros(DIM, np.float32), "pose_std": np.ones(DIM, np.float32)}
+    writer = embeddings_writer(path, count, features_attrs, embedding_dim=DIM, detector="/runs/static.keras",
+                               source_features="/data/features.h5")
+    rng = np.random.default_rng(2)
+    writer.write_block(
+        0, **arrays, static_left=rng.random((count, T, NUM_STATIC)).astype(np.float16),
+        static_right=rng.random((count, T, NUM_STATIC)).astype(np.float16), hand_present=np.ones((count, T, 2), np.uint8),
+        label=labels, length=np.full(count, T, np.int16), video=[f"videos/{i:03d}.avi" for i in range(count)],
+        split=list(splits), fps=np.full(count, 10.0, np.float32),
+    )
+    return writer.close(pose_statistics=False)
+
+
+def _embeddings_arrays(model, rng):
     count = len(SPLITS)
     arrays = {
         "left_embedding": rng.normal(size=(count, T, DIM)).astype(np.float16),
@@ -41,20 +66,7 @@ def _write_embeddings(path, model, rng):
     predicted = np.argmax(model.predict({k: v.astype(np.float32) for k, v in arrays.items()}, verbose=0), axis=1)
     # about 60% of the labels agree with the model, so metrics are neither 0 nor 1
     labels = np.where(rng.random(count) < 0.6, predicted, rng.integers(0, NUM_CLASSES, size=count)).astype(np.int32)
-    with h5py.File(path, "w") as handle:
-        for name, values in arrays.items():
-            handle.create_dataset(name, data=values, chunks=(1,) + values.shape[1:])
-        handle.create_dataset("static_left", data=rng.random((count, T, NUM_STATIC)).astype(np.float16))
-        handle.create_dataset("static_right", data=rng.random((count, T, NUM_STATIC)).astype(np.float16))
-        handle.create_dataset("hand_present", data=np.ones((count, T, 2), np.uint8))
-        handle.create_dataset("label", data=labels)
-        handle.create_dataset("length", data=np.full(count, T, np.int16))
-        handle.create_dataset("video", data=[f"videos/{i:03d}.avi" for i in range(count)], dtype=h5py.string_dtype())
-        handle.create_dataset("split", data=SPLITS, dtype=h5py.string_dtype())
-        handle.attrs.update(
-            fps=10.0, T=T, S=75, layout="paper", version="0.1.0", config=json.dumps({"source": "test"}),
-            class_names=json.dumps(CLASS_NAMES), pose_mean=np.zeros(DIM), pose_std=np.ones(DIM),
-        )
+    return arrays, labels
 
 
 def _write_history(path):
@@ -66,22 +78,24 @@ def _write_history(path):
     path.write_text("\n".join(lines) + "\n")
 
 
+def make_run(run_dir, model, embeddings=None, names=CLASS_NAMES, model_file=RunDirectory.HEAD):
+    """A run directory through RunDirectory's write side (as the trainer writes it)."""
+    run = RunDirectory(run_dir).create()
+    run.save_model(model, model_file)
+    run.write_class_names(names)
+    run.write_data({"embeddings": [str(embeddings)] if embeddings else [], "static_detector": None, "layout": "paper"})
+    return run
+
+
 @pytest.fixture(scope="module")
 def fake_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("evaluate")
-    run_dir = root / "run"
-    (run_dir / "checkpoints").mkdir(parents=True)
     model = _tiny_head()
-    model.save(run_dir / "head.keras")
-    embeddings = root / "embeddings.h5"
-    _write_embeddings(embeddings, model, np.random.default_rng(0))
-    _write_history(run_dir / "history.csv")
-    (run_dir / "class_names.json").write_text(json.dumps(CLASS_NAMES))
-    # as the trainer writes it: a list of absolute paths (+ descriptive flags here)
-    (run_dir / "data.json").write_text(
-        json.dumps({"embeddings": [str(embeddings)], "split_scheme": "paper", "dataset": "isogd", "synthetic": True})
-    )
-    return run_dir, embeddings, model
+    arrays, labels = _embeddings_arrays(model, np.random.default_rng(0))
+    embeddings = write_embeddings(root / "embeddings.h5", arrays, labels)
+    run = make_run(root / "run", model, embeddings)
+    _write_history(run.file(RunDirectory.HISTORY))
+    return run.path, embeddings, model
 
 
 def _direct_predictions(model, embeddings, split):
@@ -163,8 +177,10 @@ def test_results_and_provenance(evaluated):
     report, out = evaluated
     text = (out / "results.md").read_text()
     assert "stadnet-keras (this run, split=paper)" in text
-    assert "86.69" in text and "NOT a reproduction" in text  # isogd + synthetic from data.json
+    assert "86.69" in text and "NOT a reproduction" in text  # chalearn + synthetic: the file's provenance
     assert report["dataset"] == "chalearn" and report["synthetic"] is True and report["split_scheme"] == "paper"
+    assert report["provenance"] == {**PROVENANCE, "crop_size": 75, "layout": "paper", "version": report["provenance"]["version"],
+                                    "detector": "/runs/static.keras", "source_features": "/data/features.h5"}
     assert report["model"].endswith("head.keras")
     methods = [timing["method"] for timing in report["timings"]]
     assert methods == ["head (precomputed embeddings, batch 1, predict)", "head (precomputed embeddings, batch 1, predict_on_batch)"]
@@ -175,16 +191,13 @@ def test_results_and_provenance(evaluated):
 
 def test_best_checkpoint_fallback_and_explicit_embeddings(fake_run, tmp_path):
     run_dir, embeddings, model = fake_run
-    other = tmp_path / "run"
-    (other / "checkpoints").mkdir(parents=True)
-    model.save(other / "checkpoints" / "best.keras")
-    report = evaluate.evaluate_run(other, embeddings=embeddings, split="valid", out=tmp_path / "out", timing_repeats=0)
-    assert report["model"].endswith("best.keras")
+    other = make_run(tmp_path / "run", model, model_file=RunDirectory.BEST)
+    report = evaluate.evaluate_run(other.path, embeddings=embeddings, split="valid", out=tmp_path / "out", timing_repeats=0)
+    assert report["model"].endswith("checkpoints/best.keras")
     probabilities, labels = _direct_predictions(model, embeddings, "valid")
     assert report["top1_accuracy"] == pytest.approx(np.mean(np.argmax(probabilities, 1) == labels))
-    assert report["timings"] == [] and report["dataset"] == "custom" and report["synthetic"] is False
+    assert report["timings"] == [] and report["embeddings"] == [str(embeddings.resolve())]
     assert not (tmp_path / "out" / "training_curves.png").exists()  # no history.csv
-    # class names come from the file's attribute when the run has none
     with open(tmp_path / "out" / "per_class.csv", newline="") as stream:
         assert [row["name"] for row in csv.DictReader(stream)] == CLASS_NAMES
 
@@ -192,12 +205,12 @@ def test_best_checkpoint_fallback_and_explicit_embeddings(fake_run, tmp_path):
 def test_cli_run_and_dispatcher(fake_run, tmp_path, capsys):
     run_dir, embeddings, _ = fake_run
     parser = argparse.ArgumentParser()
-    evaluate_cli.configure_parser(parser)
+    evaluate_command.configure_parser(parser)
     args = parser.parse_args(["--run", str(run_dir), "--split", "test", "--out", str(tmp_path / "a"),
                               "--dataset", "praxis", "--timing-repeats", "0"])
-    assert evaluate_cli.run(args) == 0
+    assert evaluate_command.run(args) == 0
     assert "top-1" in capsys.readouterr().out
-    assert "99.60" in (tmp_path / "a" / "results.md").read_text()
+    assert "99.60" in (tmp_path / "a" / "results.md").read_text()  # --dataset wins over the file's chalearn
 
     from stadnet_keras.cli import main
 
@@ -207,69 +220,76 @@ def test_cli_run_and_dispatcher(fake_run, tmp_path, capsys):
     assert main(["evaluate", "--run", str(tmp_path / "missing")]) == 2
 
 
+def _one_line(error):
+    message = str(error.value)
+    assert "\n" not in message and "Received: " in message, message
+    return message
+
+
 def test_bad_inputs(fake_run, tmp_path):
-    run_dir, embeddings, _ = fake_run
-    with pytest.raises(FileNotFoundError):
+    run_dir, embeddings, model = fake_run
+    with pytest.raises(ValueError, match="not a training run directory") as error:
         evaluate.evaluate_run(tmp_path / "missing")
+    _one_line(error)
     empty = tmp_path / "empty"
     empty.mkdir()
-    with pytest.raises(FileNotFoundError, match="head.keras"):
+    with pytest.raises(ValueError, match="no trained model; expected head.keras") as error:
         evaluate.evaluate_run(empty)
+    _one_line(error)
     no_data = tmp_path / "no_data"
-    no_data.mkdir()
+    (no_data / "checkpoints").mkdir(parents=True)
     (no_data / "head.keras").write_bytes((run_dir / "head.keras").read_bytes())
-    with pytest.raises(ValueError, match="Received"):
+    with pytest.raises(ValueError, match="no data.json") as error:
         evaluate.evaluate_run(no_data, timing_repeats=0)
+    _one_line(error)
+    with pytest.raises(ValueError, match="no class_names.json") as error:
+        evaluate.evaluate_run(no_data, embeddings=embeddings, out=tmp_path / "z", timing_repeats=0)
+    _one_line(error)
     with pytest.raises(ValueError, match="no videos in split 'dev'"):
         evaluate.evaluate_run(run_dir, split="dev", out=tmp_path / "x", timing_repeats=0)
     broken = tmp_path / "broken.h5"
     with h5py.File(embeddings, "r") as source, h5py.File(broken, "w") as target:
         for name in ("left_embedding", "right_embedding", "label", "split"):
             source.copy(name, target)
-    with pytest.raises(ValueError, match="no dataset 'pose'.*Received"):
+        target.attrs.update(dict(source.attrs))
+    with pytest.raises(ValueError, match=r"missing datasets \['pose'"):
         evaluate.evaluate_run(run_dir, embeddings=broken, out=tmp_path / "y", timing_repeats=0)
+    with pytest.raises(ValueError, match="embeddings file not found"):
+        evaluate.evaluate_run(run_dir, embeddings=tmp_path / "none.h5", out=tmp_path / "y", timing_repeats=0)
     with pytest.raises(ValueError, match="Received"):
         evaluate.evaluate_run(run_dir, dataset="imagenet")
 
 
-def _copy_with_config(source, target, config):
-    with h5py.File(source, "r") as original, h5py.File(target, "w") as copy:
-        for name in original:
-            original.copy(name, copy)
-        copy.attrs.update(dict(original.attrs))
-        copy.attrs["config"] = json.dumps(config)
+def test_a_file_without_provenance_is_refused(fake_run, tmp_path):
+    run_dir, embeddings, _ = fake_run
+    old = tmp_path / "old.h5"
+    old.write_bytes(embeddings.read_bytes())
+    with h5py.File(old, "a") as handle:  # as written before the provenance attributes
+        handle.attrs["format_version"] = 1
+        for key in ("dataset", "synthetic", "split_scheme", "crop_size", "detector", "source_features"):
+            del handle.attrs[key]
+    with pytest.raises(ValueError, match=r"older stadnet-keras.*re-run `stadnet embed`.*Received: format_version=1") as error:
+        evaluate.evaluate_run(run_dir, embeddings=old, out=tmp_path / "out", timing_repeats=0)
+    _one_line(error)
 
 
-def test_dataset_split_and_synthetic_detection(tmp_path):
-    synth_root = tmp_path / "synth"
-    synth_root.mkdir()
-    (synth_root / "synth.json").write_text("{}")
-    prepared = {"prepare": {"size": 75}, "source": {"kind": "isogd", "root": str(synth_root), "split": "paper"}}
-    assert evaluate._describe_dataset(None, {"file": prepared}) == ("chalearn", True, "paper")
-    real = {"prepare": {}, "source": {"kind": "isogd", "root": str(tmp_path / "IsoGD"), "split": "official"}}
-    assert evaluate._describe_dataset(None, {"file": real}) == ("chalearn", False, "official")
-    # a manifest source: the run config's name tells Praxis; a `synthetic:` section is not a flag
-    manifest = {"file": {"source": {"kind": "manifest", "path": "/data/praxis.csv"}},
-                "config": {"name": "praxis", "synthetic": {"num_classes": 5}}}
-    assert evaluate._describe_dataset(None, manifest) == ("praxis", False, None)
-    # explicit flags and arguments win
-    assert evaluate._describe_dataset(None, {"data": {"synthetic": False}, "file": prepared}) == ("chalearn", False, "paper")
-    assert evaluate._describe_dataset("custom", {"data": {"split_scheme": "mine"}}) == ("custom", False, "mine")
-    assert evaluate._describe_dataset(None, {"config": {"name": "demo"}}) == ("custom", False, None)
-
-
-def test_description_from_the_embeddings_file(fake_run, tmp_path):
-    _, embeddings, model = fake_run
-    other = tmp_path / "run"
-    other.mkdir()
-    model.save(other / "head.keras")
-    (other / "config.yaml").write_text("name: chalearn\ndata:\n  valid_split: valid\n")
-    copy = tmp_path / "prepared.h5"
-    _copy_with_config(embeddings, copy, {"source": {"kind": "isogd", "root": str(tmp_path / "IsoGD"), "split": "official"}})
-    report = evaluate.evaluate_run(other, embeddings=copy, out=tmp_path / "out", timing_repeats=0)
-    assert report["dataset"] == "chalearn" and report["split_scheme"] == "official" and report["synthetic"] is False
+def test_the_provenance_attributes_decide_table_split_and_note(fake_run, tmp_path):
+    """Not names, folders or configs: the file's ``dataset`` / ``synthetic`` / ``split_scheme``."""
+    run_dir, embeddings, model = fake_run
+    arrays, labels = _embeddings_arrays(model, np.random.default_rng(0))
+    praxis = write_embeddings(tmp_path / "chalearn_synth_named.h5", arrays, labels, dataset="praxis", synthetic=False,
+                              split_scheme="official")
+    report = evaluate.evaluate_run(run_dir, embeddings=praxis, out=tmp_path / "out", timing_repeats=0)
+    assert (report["dataset"], report["synthetic"], report["split_scheme"]) == ("praxis", False, "official")
     text = (tmp_path / "out" / "results.md").read_text()
-    assert "stadnet-keras (this run, split=official)" in text and "NOT a reproduction" not in text
+    assert "99.60" in text and "stadnet-keras (this run, split=official)" in text and "NOT a reproduction" not in text
+    # the arguments still win
+    forced = evaluate.evaluate_run(run_dir, embeddings=praxis, out=tmp_path / "forced", timing_repeats=0,
+                                   dataset="custom", synthetic=True)
+    assert (forced["dataset"], forced["synthetic"]) == ("custom", True)
+    # pooled files must come from one data set
+    with pytest.raises(ValueError, match="dataset='praxis' differs from"):
+        evaluate.evaluate_run(run_dir, embeddings=[embeddings, praxis], out=tmp_path / "mixed", timing_repeats=0)
 
 
 def test_pooled_files_give_the_same_metrics(fake_run, evaluated, tmp_path):
@@ -291,33 +311,12 @@ def test_pooled_files_give_the_same_metrics(fake_run, evaluated, tmp_path):
     assert pooled["embeddings"] == [str(path.resolve()) for path in halves]
 
 
-def test_relative_embeddings_path_in_data_json(fake_run, tmp_path):
-    _, embeddings, _ = fake_run
-    run_dir = tmp_path / "run"
-    run_dir.mkdir()
+def test_embeddings_named_in_data_json_relative_to_the_run(fake_run, tmp_path):
+    _, embeddings, model = fake_run
     (tmp_path / "emb.h5").write_bytes(embeddings.read_bytes())
-    (run_dir / "data.json").write_text(json.dumps({"embeddings": "../emb.h5"}))
-    assert evaluate.resolve_embeddings(run_dir) == [(tmp_path / "emb.h5").resolve()]
-    (run_dir / "data.json").write_text(json.dumps({"embeddings": {"test": "../emb.h5"}}))
-    assert evaluate.resolve_embeddings(run_dir, split="test") == [(tmp_path / "emb.h5").resolve()]
-    (run_dir / "data.json").write_text(json.dumps({"embeddings": ["../missing.h5"]}))
-    with pytest.raises(FileNotFoundError, match="missing.h5"):
-        evaluate.resolve_embeddings(run_dir)
-
-
-def test_real_stadnet_head_round_trip(fake_run, tmp_path):
-    """The package's own head (custom pose_normalization layer, dict inputs) loads and evaluates."""
-    stadnet = pytest.importorskip("stadnet_keras.models.stadnet", reason="models module not written yet")
-    _, embeddings, _ = fake_run
-    head = stadnet.build_stadnet_head(
-        NUM_CLASSES, sequence_length=T, embedding_dim=DIM, pose_dim=DIM, pose_units=4, fusion_units=8,
-        rnn_units=(4,), dynamic_units=4, pose_mean=np.full(DIM, 0.1), pose_std=np.full(DIM, 2.0),
-    )
-    run_dir = tmp_path / "run"
-    run_dir.mkdir()
-    head.save(run_dir / "head.keras")
-    report = evaluate.evaluate_run(run_dir, embeddings=embeddings, out=tmp_path / "out", timing_repeats=0)
-    probabilities, labels = _direct_predictions(head, embeddings, "test")
-    expected, _, _ = _hand_metrics(probabilities, labels)
-    for key, value in expected.items():
-        assert report[key] == pytest.approx(value, abs=1e-12), key
+    run = make_run(tmp_path / "run", model)
+    run.write_data({"embeddings": ["../emb.h5"], "static_detector": None, "layout": "paper"})
+    assert evaluate.embeddings_files(run) == [(tmp_path / "emb.h5").resolve()]
+    run.write_data({"embeddings": ["../missing.h5"], "static_detector": None, "layout": "paper"})
+    with pytest.raises(ValueError, match="embeddings file not found.*missing.h5"):
+        evaluate.embeddings_files(run)

@@ -11,6 +11,7 @@ from stadnet_keras.config import (
     StaDNetConfig,
     apply_overrides,
     config_from_dict,
+    detector_weights,
     load_config,
     parse_override,
     valid_keys,
@@ -43,7 +44,9 @@ def test_chalearn_has_the_papers_hyper_parameters():
     assert model.rnn_units == (1024, 1024, 1024) and model.cell == "lstm"
     assert (model.fusion_units, model.fusion_dropout) == (1024, 0.85)
     assert (model.dynamic_units, model.pose_units) == (512, 256)
-    assert (model.sequence_length, model.embedding_dim, model.pose_dim) == (40, 1024, 129)
+    assert (model.embedding_dim, model.pose_dim) == (1024, 129)
+    # T is stated once, in the prepare section; the head takes it from the embeddings file
+    assert model.sequence_length is None and config.prepare.sequence_length == 40
     assert isinstance(training.learning_rate, float) and training.learning_rate == pytest.approx(1e-3)
     assert training.decay == pytest.approx(1e-3)
     assert training.pretrain.enabled and training.pretrain.top_k == 47
@@ -129,6 +132,12 @@ def test_unknown_key_error_lists_valid_keys():
         ("model.cell=rnn", "lstm, gru"),
         ("training.phases.head=-1", ">= 0"),
         ("model.rnn_units=[]", "at least one"),
+        ("prepare.crop_size=64", "'prepare.crop_size' must be >= 75"),
+        ("static_detector.input_size=32", "'static_detector.input_size' must be >= 75"),
+        ("prepare.layout=mine", "paper, released"),
+        ("prepare.workers=0", "'prepare.workers' must be >= 1"),
+        ("static_detector.epochs=-1", "'static_detector.epochs' must be >= 0"),
+        ("static_detector.learning_rate=0", "must be > 0"),
     ],
 )
 def test_bad_values_raise(override, fragment):
@@ -153,3 +162,36 @@ def test_checkpoint_export_is_best_by_default_and_validated():
     assert load_config("demo", overrides=["training.checkpoint.export=last"]).training.checkpoint.export == "last"
     with pytest.raises(ValueError, match="export"):
         load_config("demo", overrides=["training.checkpoint.export=first"])
+
+
+def test_pipeline_sections_state_crops_frames_backend_and_weights_once():
+    chalearn, praxis, demo = (load_config(name) for name in ("chalearn", "praxis", "demo"))
+    for config in (chalearn, praxis):
+        assert (config.prepare.crop_size, config.prepare.sequence_length, config.prepare.layout) == (224, 40, "paper")
+        assert config.static_detector.weights == "imagenet" and config.static_detector.input_size is None
+    assert demo.prepare.crop_size == 75 and detector_weights(demo.static_detector.weights) is None
+    assert demo.static_detector.epochs == 4 and demo.static_detector.batch_size == 32
+    for config in (chalearn, praxis, demo):
+        assert config.prepare.backend == "mediapipe" and config.depth.weights is None
+    # without --config: the dataclass defaults, which are the commands' old defaults
+    defaults = load_config(None)
+    assert defaults == StaDNetConfig() and defaults.prepare.crop_size == 224 and defaults.prepare.workers == 1
+    assert load_config(None, ["prepare.crop_size=96"]).prepare.crop_size == 96
+    assert [detector_weights(value) for value in ("none", "None", None, "imagenet", "w.h5")] == [None, None, None, "imagenet", "w.h5"]
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_every_pipeline_value_of_a_preset_says_where_it_comes_from_or_is_the_demo(name):
+    """The new sections of the paper presets comment each value (paper section, released code or ours)."""
+    lines = (config_module.CONFIG_DIR / f"{name}.yaml").read_text().splitlines()
+    section, uncommented = None, []
+    for line in lines:
+        if line and not line.startswith((" ", "#")):
+            section = line.split(":", 1)[0]
+        elif section in ("prepare", "static_detector", "depth") and line.startswith("  ") and "#" not in line:
+            uncommented.append(f"{section}.{line.split(':', 1)[0].strip()}")
+    if name == "chalearn":
+        assert uncommented == []
+    else:  # the other presets comment what differs from ChaLearn
+        assert set(uncommented) <= {f"prepare.{key}" for key in ("layout", "min_frames", "workers")} | {
+            f"static_detector.{key}" for key in ("batch_size", "learning_rate", "run_eagerly", "embed_batch_size")}

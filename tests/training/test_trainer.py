@@ -13,6 +13,7 @@ import yaml
 from stadnet_keras import __version__
 from stadnet_keras.cli import main as stadnet_main
 from stadnet_keras.config import config_from_dict, load_config
+from stadnet_keras.data.hdf5 import base_attributes, embeddings_writer
 from stadnet_keras.training.trainer import HISTORY_COLUMNS, load_training_data, make_dataset, read_history, train
 
 T, EMBEDDING_DIM, POSE_DIM, NUM_STATIC = 4, 16, 129, 10
@@ -25,7 +26,7 @@ TRAIN_STEPS = -(-sum(TRAIN_COUNTS.values()) // BATCH)  # 18 samples -> 3 steps p
 
 
 def write_embeddings(path, seed=0):
-    """A tiny embeddings HDF5 following the contract's schema, written with h5py directly."""
+    """A tiny embeddings HDF5 written through the schema's one writer (`embeddings_writer`)."""
     rng = np.random.default_rng(seed)
     labels, splits = [], []
     for split, counts in (("train", TRAIN_COUNTS), ("valid", VALID_COUNTS)):
@@ -41,33 +42,22 @@ def write_embeddings(path, seed=0):
     left = centres[np.maximum(labels, 0)][:, None, :] + 0.3 * rng.normal(size=(count, T, EMBEDDING_DIM))
     right = rng.normal(size=(count, T, EMBEDDING_DIM))
     pose = rng.normal(loc=2.0, scale=3.0, size=(count, T, POSE_DIM)).astype("f4")
-    strings = h5py.string_dtype("utf-8")
-    with h5py.File(path, "w") as handle:
-        handle["left_embedding"] = left.astype("f2")
-        handle["right_embedding"] = right.astype("f2")
-        handle["static_left"] = rng.random((count, T, NUM_STATIC)).astype("f2")
-        handle["static_right"] = rng.random((count, T, NUM_STATIC)).astype("f2")
-        handle["pose"] = pose
-        handle["hand_present"] = np.ones((count, T, 2), "u1")
-        handle["label"] = labels
-        handle["length"] = np.full(count, T, "i2")
-        handle.create_dataset("video", data=[f"train/{index:03d}.avi" for index in range(count)], dtype=strings)
-        handle.create_dataset("split", data=splits, dtype=strings)
-        handle["fps"] = np.full(count, 10.0, "f4")
-        train_pose = pose[np.array(splits) == "train"].reshape(-1, POSE_DIM)
-        handle.attrs["kind"] = "embeddings"
-        handle.attrs["format_version"] = 1
-        handle.attrs["version"] = __version__
-        handle.attrs["T"] = T
-        handle.attrs["S"] = 75
-        handle.attrs["fps"] = 10.0
-        handle.attrs["layout"] = "paper"
-        handle.attrs["config"] = json.dumps({})
-        handle.attrs["class_names"] = json.dumps(CLASS_NAMES)
-        handle.attrs["static_class_names"] = json.dumps([str(index) for index in range(NUM_STATIC)])
-        handle.attrs["pose_mean"] = train_pose.mean(axis=0).astype("f4")
-        handle.attrs["pose_std"] = train_pose.std(axis=0).astype("f4")
-    return path
+    train_pose = pose[np.array(splits) == "train"].reshape(-1, POSE_DIM)
+    features_attrs = {
+        **base_attributes("features", T, 75, "paper", CLASS_NAMES, fps=10.0,
+                          static_class_names=[str(index) for index in range(NUM_STATIC)]),
+        "pose_mean": train_pose.mean(axis=0).astype("f4"), "pose_std": train_pose.std(axis=0).astype("f4"),
+    }
+    writer = embeddings_writer(path, count, features_attrs, embedding_dim=EMBEDDING_DIM, detector="static.keras",
+                               source_features="features.h5")
+    writer.write_block(
+        0, left_embedding=left.astype("f2"), right_embedding=right.astype("f2"),
+        static_left=rng.random((count, T, NUM_STATIC)).astype("f2"),
+        static_right=rng.random((count, T, NUM_STATIC)).astype("f2"), pose=pose,
+        hand_present=np.ones((count, T, 2), "u1"), label=labels, length=np.full(count, T, "i2"),
+        video=[f"train/{index:03d}.avi" for index in range(count)], split=splits, fps=np.full(count, 10.0, "f4"),
+    )
+    return writer.close(pose_statistics=False)
 
 
 TINY = [
@@ -215,7 +205,7 @@ def test_history_csv_names_the_phase(full_run):
 
 def test_pretrain_to_transfer_replaces_only_the_classifier(full_run):
     run_dir, result, watch = full_run
-    pretrained = keras.saving.load_model(run_dir / "checkpoints" / "pretrain.keras")
+    pretrained = keras.saving.load_model(run_dir / "checkpoints" / "pretrain.keras", compile=False)
     assert pretrained.get_layer("dynamic_gesture").units == 3
     transferred = watch.models["head"]
     assert transferred.get_layer("dynamic_gesture").units == len(CLASS_NAMES)

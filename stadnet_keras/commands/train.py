@@ -1,4 +1,8 @@
-"""`stadnet train`: pre-training, transfer and the four phases on an embeddings file.
+"""``stadnet train``: pre-training, transfer and the four phases on an embeddings file.
+
+The schedule and the run directory are :func:`stadnet_keras.training.trainer.train`'s.
+The whole resolved config (every section, ``prepare`` and ``static_detector``
+included) is saved as ``RUN/config.yaml``.
 
 Example:
 ```
@@ -14,26 +18,16 @@ import argparse
 import shlex
 from pathlib import Path
 
-from stadnet_keras.config import PRESETS, load_config
+from stadnet_keras.commands.options import add_config_options
+from stadnet_keras.config import PRESETS
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--config",
-        default=None,
-        help=f"preset ({', '.join(PRESETS)}) or YAML file; with --resume, default: RUN/config.yaml",
-    )
+    """Arguments of ``stadnet train``."""
     parser.add_argument("--run", required=True, help="run directory (config, logs, checkpoints, final head)")
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a config key, dotted, value read as YAML (e.g. training.phases.head=5); repeatable",
-    )
     parser.add_argument("--resume", action="store_true", help="continue the run in --run from its last checkpoint")
     parser.add_argument("--embeddings", nargs="+", default=None, metavar="EMB.h5", help="embeddings HDF5 file(s)")
+    add_config_options(parser, f"preset ({', '.join(PRESETS)}) or YAML file; with --resume, default: RUN/config.yaml")
 
 
 def command_line(args) -> str:
@@ -52,6 +46,8 @@ def command_line(args) -> str:
 
 
 def run(args) -> int:
+    """Runs ``stadnet train``; returns the exit status."""
+    from stadnet_keras.config import load_config
     from stadnet_keras.training.trainer import train
 
     run_dir = Path(args.run)

@@ -1,5 +1,7 @@
 """``stadnet evaluate``: metrics, tables and figures of a trained run.
 
+The work is :func:`stadnet_keras.evaluation.evaluate.evaluate_run`.
+
 Example:
     stadnet evaluate --run runs/chalearn --split test --dataset chalearn
 """
@@ -8,12 +10,12 @@ from __future__ import annotations
 
 import argparse
 
-from stadnet_keras.metrics import PAPER_THRESHOLD
-from stadnet_keras.evaluation.tables import DATASETS, format_percent
-
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    """Add the ``evaluate`` arguments to ``parser``."""
+    """Arguments of ``stadnet evaluate``."""
+    from stadnet_keras.evaluation.tables import DATASETS
+    from stadnet_keras.metrics import PAPER_THRESHOLD
+
     parser.add_argument("--run", required=True, metavar="RUN", help="training run directory (head.keras, data.json, ...)")
     parser.add_argument("--embeddings", metavar="EMB.h5", default=None, help="embeddings file (default: the one in RUN/data.json)")
     parser.add_argument("--split", default="test", help="split to evaluate: train, valid, test or all (default: test)")
@@ -34,6 +36,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     """Evaluate ``args.run`` and print a summary; returns the exit status."""
     from stadnet_keras.evaluation.evaluate import evaluate_run
+    from stadnet_keras.evaluation.tables import format_percent
 
     if args.timing_repeats < 0:
         raise ValueError(f"--timing-repeats must be >= 0. Received: {args.timing_repeats}")

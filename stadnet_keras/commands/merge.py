@@ -1,0 +1,30 @@
+"""``stadnet merge``: join sharded features (or embeddings) files into one.
+
+The checks and the copy are :func:`stadnet_keras.data.merge.merge_files`.
+
+Example:
+    ``stadnet merge --out features.h5 features.shard-*-of-4.h5``
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``stadnet merge``."""
+    parser.add_argument("inputs", nargs="+", help="shard files (features.shard-1-of-4.h5 ...)")
+    parser.add_argument("--out", required=True, help="merged file")
+
+
+def run(args) -> int:
+    """Runs ``stadnet merge``; returns the exit status."""
+    import h5py
+
+    from stadnet_keras.data.merge import merge_files
+
+    out = merge_files(args.inputs, args.out)
+    with h5py.File(out, "r") as handle:
+        count = handle["label"].shape[0]
+    print(f"merge: {len(args.inputs)} files -> {out} ({count} samples)")
+    return 0

@@ -1,0 +1,126 @@
+"""Options shared by the ``stadnet`` commands that read the pipeline config.
+
+``prepare``, ``train-static``, ``embed``, ``train``, ``predict`` and ``stream`` take
+``--config PRESET_OR_FILE`` and ``--set key=value`` (:mod:`stadnet_keras.config`). Their
+own options default to ``None`` and fall back to the config, so an option given on the
+command line wins, then ``--set``, then the config file, then the dataclass default.
+
+Example:
+    ``stadnet prepare --config demo --set prepare.crop_size=96 --manifest m.csv --out f.h5``
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from stadnet_keras.config import PRESETS
+
+
+def add_config_options(parser: argparse.ArgumentParser, config_help: str | None = None) -> None:
+    """Add ``--config`` and ``--set`` (stored as ``args.config`` and ``args.overrides``)."""
+    parser.add_argument(
+        "--config", default=None, metavar="PRESET_OR_FILE",
+        help=config_help or f"pipeline config: a preset ({', '.join(PRESETS)}) or a YAML file (default: the built-in defaults)",
+    )
+    parser.add_argument(
+        "--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+        help="override a config key, dotted, value read as YAML (e.g. prepare.crop_size=75); repeatable",
+    )
+
+
+def add_pose_format_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--pose-format`` (stored as ``args.pose_format``): the format of the pose given with
+    ``--pose-dir`` / ``--pose-root`` (:mod:`stadnet_keras.pose.formats`; NumPy only, no TensorFlow)."""
+    from stadnet_keras.pose.formats import FORMAT_CHOICES
+
+    parser.add_argument(
+        "--pose-format", default="auto", choices=FORMAT_CHOICES,
+        help="openpose (JSON per frame), mmpose (COCO-WholeBody JSON), mediapipe-json (landmark lists), "
+             "pose-format (.pose file); default auto: recognised from the files",
+    )
+
+
+def load_command_config(args):
+    """The :class:`~stadnet_keras.config.StaDNetConfig` of ``--config`` (or the defaults) and ``--set``."""
+    from stadnet_keras.config import load_config
+
+    return load_config(args.config, args.overrides)
+
+
+def given_or(value, configured):
+    """An option given on the command line (not ``None``), else the config's value."""
+    return configured if value is None else value
+
+
+def config_given(args) -> bool:
+    """True when the command line names a config or a ``--set``."""
+    return args.config is not None or bool(args.overrides)
+
+
+def depth_estimators(args, config):
+    """The depth estimators of ``--depth-weights`` or ``depth.weights``; None for the shipped ones."""
+    folder = given_or(args.depth_weights, config.depth.weights)
+    if not folder:
+        return None
+    from stadnet_keras.depth.estimators import load_depth_estimators
+
+    return load_depth_estimators(folder)
+
+
+def features_crop_size(path) -> int:
+    """The crop side ``S`` of a features file (its ``S`` attribute, else the shape of ``left``).
+
+    Raises:
+        ValueError: not a readable features file.
+    """
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: features file not found. Received: a path that does not exist")
+    try:
+        with h5py.File(path, "r") as handle:
+            if "S" in handle.attrs:
+                return int(handle.attrs["S"])
+            if "left" in handle and handle["left"].ndim == 5:
+                return int(handle["left"].shape[2])
+    except OSError as error:
+        raise ValueError(f"{path}: not a readable HDF5 file. Received: {error}") from None
+    raise ValueError(f"{path}: not a features file (no 'S' attribute, no (N, T, S, S, 3) 'left'). Received: no crop size")
+
+
+def check_crop_size(data_size: int, data_name: str, detector_size: int, detector_name: str, fix: str) -> None:
+    """Raise when hand crops and a static detector disagree on the crop side.
+
+    Args:
+        data_size: crop side of the data (a features file's ``S``, a config's crop size).
+        data_name: what holds those crops, e.g. ``"features.h5"``.
+        detector_size: the detector's input side.
+        detector_name: what states it, e.g. ``"--input-size"`` or ``"the detector static.keras"``.
+        fix: the option that fixes it, e.g. ``"leave --input-size unset"``.
+
+    Raises:
+        ValueError: one line naming both values and the fix.
+
+    Example:
+    >>> check_crop_size(75, "features.h5", 224, "--input-size", "leave --input-size unset")
+    Traceback (most recent call last):
+    ...
+    ValueError: features.h5: 75-px hand crops; --input-size: 224 px (crops are never resized silently); leave --input-size unset. Received: crop size 75, detector input 224
+    """
+    if int(data_size) != int(detector_size):
+        raise ValueError(
+            f"{data_name}: {int(data_size)}-px hand crops; {detector_name}: {int(detector_size)} px (crops are never "
+            f"resized silently); {fix}. Received: crop size {int(data_size)}, detector input {int(detector_size)}"
+        )
+
+
+def check_run_crop_size(args, config, detector_size: int, run) -> None:
+    """With ``--config`` / ``--set``: the config's crop size must be the run detector's input side."""
+    if not config_given(args):
+        return
+    key = "static_detector.input_size" if config.static_detector.input_size is not None else "prepare.crop_size"
+    configured = config.static_detector.input_size or config.prepare.crop_size
+    check_crop_size(configured, f"the config's {key}", detector_size, f"the static detector of {run}",
+                    f"pass --set {key}={int(detector_size)} or leave --config out (the run's detector decides)")

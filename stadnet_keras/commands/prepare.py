@@ -1,0 +1,75 @@
+"""``stadnet prepare``: videos (+ pose) -> features HDF5 (x_dyn, hand crops).
+
+The per-video pipeline, the work folder, sharding and ``failures.csv`` are described in
+:mod:`stadnet_keras.data.prepare`. Crop size, frames per clip, layout, minimum length,
+workers and the depth weights come from the pipeline config (``--config``, ``--set``,
+sections ``prepare`` and ``depth``) unless given as options here.
+
+Example:
+    ``stadnet prepare --isogd /data/IsoGD --pose-root /data/IsoGD_openpose --split paper
+    --config chalearn --out features.h5 --workers 8``
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from stadnet_keras.commands.options import add_config_options, given_or, load_command_config
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``stadnet prepare``."""
+    source = parser.add_argument_group("data source (one of)")
+    source.add_argument("--isogd", metavar="ROOT", help="IsoGD root holding train/ valid/ test/ and the *_list.txt files")
+    source.add_argument("--lists", help="IsoGD list files (comma-separated, relative to ROOT; default: the three standard ones)")
+    source.add_argument("--manifest", metavar="CSV", help="manifest CSV: video,label[,split][,subject][,pose_dir]")
+    source.add_argument("--folder", metavar="ROOT", help="folder-per-class layout ROOT/<label>/<clip> (its manifest is written next to --out)")
+    parser.add_argument("--out", required=True, help="features HDF5 to write (e.g. features.h5)")
+    parser.add_argument("--pose-root", help="OpenPose JSON root: <pose-root>/<video path without suffix>/*_keypoints.json (default: MediaPipe)")
+    parser.add_argument("--static-labels", help="root of per-frame static labels <root>/<video without suffix>.csv")
+    parser.add_argument("--split", default="official", help="'official' (as listed) or 'paper' (random re-split, seed 7)")
+    parser.add_argument("--only-splits", help="prepare only these splits (comma-separated)")
+    parser.add_argument("--classes", help="known classes in label order: 'a,b,c' or @file (IsoGD: labels 1..249); others fail with unknown_label")
+    parser.add_argument("--top-classes", type=int, help="keep only the K classes with most training videos (e.g. 47)")
+    parser.add_argument("--size", type=int, default=None, help="hand crop side S in pixels, >= 75 (default: prepare.crop_size, 224)")
+    parser.add_argument("--layout", default=None, choices=("paper", "released"), help="97-d pose vector layout (default: prepare.layout, paper)")
+    parser.add_argument("--sequence-length", type=int, default=None, help="frames per sequence T (default: prepare.sequence_length, 40)")
+    parser.add_argument("--min-frames", type=int, default=None, help="shorter videos fail (default: prepare.min_frames, 5)")
+    parser.add_argument("--depth-weights", help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: prepare.workers, 1)")
+    parser.add_argument("--shard", help="'i/n': prepare the i-th of n slices (1-based); join with `stadnet merge`")
+    parser.add_argument("--failures", help="failures CSV (default: <out>.failures.csv)")
+    parser.add_argument("--allow-failures", action="store_true", help="exit 0 even when some videos failed")
+    parser.add_argument("--restart", action="store_true", help="discard finished videos of an earlier run")
+    parser.add_argument("--clean-parts", action="store_true", help="delete OUT.parts/ after a run without failures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_options(parser)
+
+
+def run(args) -> int:
+    """Runs ``stadnet prepare``; 1 when a video failed (unless ``--allow-failures``)."""
+    from stadnet_keras.data.prepare import PrepareConfig, load_records, prepare_dataset
+    from stadnet_keras.data.records import split_summary
+    from stadnet_keras.pose.backends import BACKENDS
+
+    config = load_command_config(args)
+    settings = config.prepare
+    if settings.backend not in BACKENDS:
+        raise ValueError(f"config key 'prepare.backend' must be one of {', '.join(sorted(BACKENDS))}. Received: {settings.backend!r}")
+    records, class_names, description = load_records(args)
+    if not records:
+        raise ValueError("no videos to prepare after the source, split and class options. Received: 0 records")
+    prepare_config = PrepareConfig(
+        size=given_or(args.size, settings.crop_size), layout=given_or(args.layout, settings.layout),
+        sequence_length=given_or(args.sequence_length, settings.sequence_length),
+        min_frames=given_or(args.min_frames, settings.min_frames), pose_root=args.pose_root,
+        static_labels=args.static_labels, depth_weights=given_or(args.depth_weights, config.depth.weights),
+    )
+    splits = ", ".join(f"{name} {count}" for name, count in split_summary(records).items())
+    print(f"prepare: {len(records)} videos ({splits}), {len(class_names)} classes, {prepare_config.size}-px crops, "
+          f"{prepare_config.sequence_length} frames")
+    result = prepare_dataset(records, args.out, class_names, prepare_config, workers=given_or(args.workers, settings.workers),
+                             shard=args.shard, restart=args.restart, failures_path=args.failures,
+                             description=description, progress=not args.no_progress, clean_parts=args.clean_parts)
+    print(result.summary())
+    return 1 if result.failed and not args.allow_failures else 0

@@ -1,0 +1,139 @@
+"""``stadnet train-static``: train the static hand gesture detector ``g_sta``.
+
+The data sources, the augmentation and the outputs are described in
+:mod:`stadnet_keras.training.static`. Input size, initial weights, epochs, batch size,
+learning rate and eager mode come from the pipeline config (section ``static_detector``;
+``--config``, ``--set``) unless given as options here.
+
+The detector takes the crops of its training data: with a features file, the file's crop
+side ``S`` (a different ``--input-size`` / ``static_detector.input_size`` is an error,
+never a silent resize); with an image folder, ``static_detector.input_size`` or else
+``prepare.crop_size``, the side ``stadnet prepare`` cuts. ``--epochs 0`` saves the
+initial detector (e.g. ImageNet weights, untrained top layers) without training; DATA may
+then be left out.
+
+Example:
+    ``stadnet train-static features.h5 --out static/ --config demo``
+    ``stadnet train-static hand_photos/ --out static/ --weights imagenet --input-size 224``
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from stadnet_keras.commands.options import (
+    add_config_options,
+    check_crop_size,
+    features_crop_size,
+    given_or,
+    load_command_config,
+)
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``stadnet train-static``."""
+    parser.add_argument("data", type=Path, metavar="DATA", nargs="?", default=None,
+                        help="folder with one sub-folder of images per class, or a features HDF5 with static labels")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--input-size", type=int, default=None,
+                        help="crop side in pixels, >= 75 (default: static_detector.input_size, else the features "
+                             "file's crop size, else prepare.crop_size)")
+    parser.add_argument("--weights", default=None, metavar="imagenet|none|PATH",
+                        help="initial weights (default: static_detector.weights, imagenet, downloaded by Keras on first use)")
+    parser.add_argument("--epochs", type=int, default=None,
+                        help="training epochs; 0 saves the initial detector untrained (default: static_detector.epochs, 10)")
+    parser.add_argument("--batch-size", type=int, default=None, help="crops per batch (default: static_detector.batch_size, 32)")
+    parser.add_argument("--learning-rate", type=float, default=None,
+                        help="Adam learning rate (default: static_detector.learning_rate, 1e-4)")
+    parser.add_argument("--validation-split", type=float, default=0.2,
+                        help="held-out fraction when the data has no valid split (default: 0.2)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--flip", action="store_true", help="also mirror crops horizontally (off: left/right matters)")
+    parser.add_argument("--no-augment", action="store_true", help="no augmentation")
+    parser.add_argument("--max-rotation", type=float, default=15.0, help="rotation range in degrees (default: 15)")
+    parser.add_argument("--bn-recalibration-batches", type=int, default=50,
+                        help="batches over which BatchNorm statistics are re-estimated after training (0: off)")
+    parser.add_argument("--run-eagerly", action="store_true",
+                        help="no graph tracing (quicker for a few tiny steps, slower for real training; "
+                             "default: static_detector.run_eagerly)")
+    add_config_options(parser)
+
+
+def _is_features_file(data: Path) -> bool:
+    return not data.is_dir() and (data.suffix.lower() in (".h5", ".hdf5") or data.is_file())
+
+
+def input_size(args, config) -> int:
+    """The detector's input side: ``--input-size``, the config, the features file, ``prepare.crop_size``.
+
+    Raises:
+        ValueError: a features file whose crops differ from an input size that was asked for.
+    """
+    asked, source = args.input_size, "--input-size"
+    if asked is None and config.static_detector.input_size is not None:
+        asked, source = config.static_detector.input_size, "static_detector.input_size"
+    if args.data is not None and _is_features_file(args.data):
+        size = features_crop_size(args.data)
+        if asked is not None:
+            check_crop_size(size, str(args.data), asked, source,
+                            f"leave {source} unset to train on the file's {size}-px crops, or prepare the "
+                            f"features again with `stadnet prepare --size {asked}`")
+        return size
+    return int(asked if asked is not None else config.prepare.crop_size)
+
+
+def save_initial_detector(out: Path, size: int, weights) -> Path:
+    """``OUT/static_detector.keras``: Inception V3 with ``weights`` and untrained top layers."""
+    from stadnet_keras.io import atomic_path
+    from stadnet_keras.models.static_detector import build_static_detector
+
+    path = Path(out) / "static_detector.keras"
+    with atomic_path(path) as temporary:
+        build_static_detector(input_size=int(size), weights=weights).save(str(temporary))
+    return path
+
+
+def run(args) -> int:
+    """Runs ``stadnet train-static``; returns the exit status."""
+    from stadnet_keras.config import detector_weights
+
+    config = load_command_config(args)
+    settings = config.static_detector
+    epochs = given_or(args.epochs, settings.epochs)
+    if epochs < 0:
+        raise ValueError(f"--epochs must be >= 0. Received: {epochs}")
+    if args.data is None and epochs > 0:
+        raise ValueError("DATA (an image folder or a features HDF5) is needed to train; only --epochs 0 goes "
+                         "without. Received: no DATA")
+    size = input_size(args, config)
+    weights = detector_weights(given_or(args.weights, settings.weights))
+    if epochs == 0:
+        path = save_initial_detector(args.out, size, weights)
+        print(f"wrote {path}: the initial detector ({size}-px crops, weights {weights}), not trained")
+        return 0
+    from stadnet_keras.training.static import train_static_detector
+
+    metrics = train_static_detector(
+        args.data,
+        args.out,
+        input_size=size,
+        weights=weights,
+        epochs=epochs,
+        batch_size=given_or(args.batch_size, settings.batch_size),
+        learning_rate=given_or(args.learning_rate, settings.learning_rate),
+        validation_split=args.validation_split,
+        seed=args.seed,
+        augment=not args.no_augment,
+        flip=args.flip,
+        max_rotation=args.max_rotation,
+        verbose=2,
+        run_eagerly=args.run_eagerly or settings.run_eagerly,
+        bn_recalibration_batches=args.bn_recalibration_batches,
+    )
+    print(
+        f"{metrics['evaluated_on']} accuracy {metrics['accuracy']:.1%} on {metrics['num_evaluated']} crops "
+        f"({metrics['num_train']} trained); wrote {Path(args.out) / 'static_detector.keras'}, metrics.json, "
+        "confusion.csv, confusion.png"
+    )
+    return 0

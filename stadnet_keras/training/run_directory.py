@@ -1,0 +1,427 @@
+"""The training run directory: the one contract between `stadnet train` and its readers.
+
+`stadnet train` writes a run directory through :class:`RunDirectory`; `stadnet
+evaluate`, `stadnet predict` / `stream` (`inference.load_run`), the notebooks and the
+benchmarks read it through the same class, so its file names, what each holds and the
+order in which a model is looked for are stated here and nowhere else.
+
+```
+RUN/
+  config.yaml              the resolved StaDNetConfig of the run
+  run.json                 provenance: seed, package version, git commit, start time,
+                           command, strategy, replicas, resumptions
+  class_names.json         dynamic class names, index = 0-based label
+  data.json                the data the run used: embeddings files, static_detector
+                           (absolute path of the detector given to the run), layout,
+                           pose statistics, sample counts, the embeddings file's
+                           attributes (provenance included), the pre-training classes
+  state.json               phase, epoch, best, finished: the commit point of `--resume`
+  history.csv              epoch,phase,loss,accuracy,val_loss,val_accuracy,lr
+  checkpoints/last.keras   after every epoch (optimizer included)
+  checkpoints/best.keras   best monitored value of the transfer phases
+  checkpoints/pretrain.keras  the pre-trained head before the transfer (never read back)
+  head.keras               the exported head (a StaDNetHead) when the run finishes
+  static_detector.keras    a copy of the detector, when the run was given one
+  evaluation/<split>/      `stadnet evaluate` output (its default place)
+```
+
+**Which model is read** (:data:`MODEL_ORDER`, one order for every reader): `head.keras`
+(the exported head of a finished run), else `checkpoints/best.keras` (the best
+validation checkpoint of an unfinished run), else `checkpoints/last.keras` (an
+unfinished run before any best checkpoint). `checkpoints/pretrain.keras` is never used:
+it classifies the pre-training subset only. **Which detector**: `static_detector.keras`
+in the run, else the file `data.json` names under `static_detector`.
+
+Every file is written atomically (`stadnet_keras.io`); every missing or unreadable piece
+is a one-line `ValueError` naming the run and what is missing, ending with `Received:`.
+Nothing here imports Keras at module level (models are loaded on demand).
+
+Example:
+```python
+from stadnet_keras.training.run_directory import RunDirectory
+run = RunDirectory("runs/demo/train")
+head = run.load_head()                 # head.keras, else checkpoints/best.keras, else last.keras
+detector = run.load_static_detector()  # static_detector.keras, else data.json's static_detector
+names = run.class_names(num_classes=head.num_classes)
+```
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import shutil
+import subprocess
+import time
+from pathlib import Path
+
+from stadnet_keras.io import atomic_path, atomic_write_json, atomic_write_text, read_json
+
+#: Columns of `history.csv`.
+HISTORY_COLUMNS = ("epoch", "phase", "loss", "accuracy", "val_loss", "val_accuracy", "lr")
+#: The models a reader looks for, in this order (relative to the run directory).
+MODEL_ORDER = ("head.keras", "checkpoints/best.keras", "checkpoints/last.keras")
+
+
+def git_commit(directory=None) -> str:
+    """`git rev-parse HEAD` of the package's checkout, or `"unknown"`."""
+    directory = Path(directory) if directory else Path(__file__).resolve().parent
+    try:
+        result = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=directory, capture_output=True, text=True, timeout=10, check=False
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    commit = result.stdout.strip()
+    return commit if result.returncode == 0 and commit else "unknown"
+
+
+def read_history(path) -> list[dict]:
+    """Rows of a `history.csv` as dicts (`epoch` int, metrics float, empty = None); [] when absent."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    rows = []
+    with path.open(newline="") as stream:
+        for row in csv.DictReader(stream):
+            parsed = {"epoch": int(row["epoch"]), "phase": row["phase"]}
+            for key in HISTORY_COLUMNS[2:]:
+                value = row.get(key, "")
+                parsed[key] = float(value) if value not in ("", None) else None
+            rows.append(parsed)
+    return rows
+
+
+def history_text(rows) -> str:
+    """`history.csv` text of `rows` (dicts with the :data:`HISTORY_COLUMNS`; None = empty)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=HISTORY_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({key: ("" if row.get(key) is None else row.get(key)) for key in HISTORY_COLUMNS})
+    return buffer.getvalue()
+
+
+def _plain_json(value):
+    """`json.dumps` fallback for the NumPy values and bytes of HDF5 attributes."""
+    import numpy as np
+
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    return str(value)
+
+
+def _load_keras(path):
+    import keras
+
+    import stadnet_keras.models  # noqa: F401  (registers the custom layers for safe_mode loading)
+
+    return keras.saving.load_model(os.fspath(path), compile=False, safe_mode=True)
+
+
+class RunDirectory:
+    """A training run directory (see the module docstring for its files).
+
+    Args:
+        path: the run directory (it need not exist yet for the write side).
+
+    Example:
+    >>> run = RunDirectory("runs/demo/train")  # doctest: +SKIP
+    >>> run.model_path().name                  # doctest: +SKIP
+    'head.keras'
+    """
+
+    CONFIG = "config.yaml"
+    RUN_INFO = "run.json"
+    CLASS_NAMES = "class_names.json"
+    DATA = "data.json"
+    STATE = "state.json"
+    HISTORY = "history.csv"
+    CHECKPOINTS = "checkpoints"
+    LAST = "checkpoints/last.keras"
+    BEST = "checkpoints/best.keras"
+    PRETRAIN = "checkpoints/pretrain.keras"
+    HEAD = "head.keras"
+    STATIC_DETECTOR = "static_detector.keras"
+    EVALUATION = "evaluation"
+
+    def __init__(self, path):
+        self.path = Path(path).expanduser()
+
+    def __repr__(self) -> str:
+        return f"RunDirectory({os.fspath(self.path)!r})"
+
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
+
+    def file(self, name: str) -> Path:
+        """`RUN/<name>` (one of the class's file names)."""
+        return self.path / name
+
+    @classmethod
+    def find(cls, path) -> "RunDirectory":
+        """The run at `path`, else at `path/train` (the layout of `make demo`, `stadnet paper`
+        and the notebooks); a run counts when it holds a model of :data:`MODEL_ORDER`.
+
+        Raises:
+            ValueError: neither holds a trained model.
+        """
+        path = Path(path).expanduser()
+        for candidate in (cls(path), cls(path / "train")):
+            if candidate.has_model():
+                return candidate
+        raise ValueError(
+            f"{path}: not a training run (no {', '.join(MODEL_ORDER)} here or in train/). Received: {cls(path)._listing()}"
+        )
+
+    # ------------------------------------------------------------------ errors
+    def _listing(self) -> str:
+        if not self.path.is_dir():
+            return "no such directory"
+        return "files " + str(sorted(item.name for item in self.path.iterdir()))
+
+    def _check_directory(self) -> None:
+        if not self.path.is_dir():
+            raise ValueError(f"{self.path}: not a training run directory (written by `stadnet train`). Received: no such directory")
+
+    def _existing(self, name: str, what: str) -> Path:
+        self._check_directory()
+        path = self.file(name)
+        if not path.is_file():
+            raise ValueError(
+                f"{self.path}: no {name} ({what}, written by `stadnet train`). Received: {self._listing()}"
+            )
+        return path
+
+    # ------------------------------------------------------------------ models
+    def has_model(self) -> bool:
+        """True when one of the files of :data:`MODEL_ORDER` exists."""
+        return any(self.file(name).is_file() for name in MODEL_ORDER)
+
+    def model_path(self) -> Path:
+        """The first of `head.keras`, `checkpoints/best.keras`, `checkpoints/last.keras` that exists.
+
+        Raises:
+            ValueError: the directory holds none of them.
+        """
+        self._check_directory()
+        for name in MODEL_ORDER:
+            if self.file(name).is_file():
+                return self.file(name)
+        raise ValueError(
+            f"{self.path}: no trained model; expected {', '.join(MODEL_ORDER)} (run `stadnet train`). "
+            f"Received: {self._listing()}"
+        )
+
+    def load_head(self):
+        """The run's :class:`~stadnet_keras.models.stadnet.StaDNetHead` (:meth:`model_path`),
+        loaded with `safe_mode=True`, not compiled.
+
+        Raises:
+            ValueError: no model, or the file holds another kind of model.
+        """
+        from stadnet_keras.models.stadnet import StaDNetHead
+
+        path = self.model_path()
+        model = _load_keras(path)
+        if not isinstance(model, StaDNetHead):
+            raise ValueError(
+                f"{path}: expected the StaDNetHead that `stadnet train` saves (a model saved by an older "
+                f"stadnet-keras: train the run again). Received: {type(model).__name__} {model.name!r}"
+            )
+        return model
+
+    def static_detector_path(self) -> Path:
+        """`RUN/static_detector.keras`, else the detector file `data.json` names.
+
+        Raises:
+            ValueError: neither exists.
+        """
+        self._check_directory()
+        copied = self.file(self.STATIC_DETECTOR)
+        if copied.is_file():
+            return copied
+        recorded = self.data(required=False).get("static_detector")
+        if recorded and Path(str(recorded)).expanduser().is_file():
+            return Path(str(recorded)).expanduser()
+        raise ValueError(
+            f"{self.path}: no static detector (needed to embed hand crops): no {self.STATIC_DETECTOR}, and data.json "
+            f"names {'no detector' if not recorded else repr(str(recorded)) + ', which does not exist'} "
+            f"(train with --set data.static_detector=PATH). Received: {self._listing()}"
+        )
+
+    def load_static_detector(self):
+        """The run's static detector (:meth:`static_detector_path`), `safe_mode=True`, not compiled."""
+        return _load_keras(self.static_detector_path())
+
+    # ------------------------------------------------------------------ metadata
+    def class_names(self, num_classes: int | None = None) -> list[str]:
+        """`class_names.json`: the dynamic class names, index = label.
+
+        Args:
+            num_classes: when given, the number of names expected (the head's outputs).
+
+        Raises:
+            ValueError: missing, not a list of strings, or not `num_classes` long.
+        """
+        path = self._existing(self.CLASS_NAMES, "the dynamic class names")
+        names = read_json(path, "class_names.json")
+        if not isinstance(names, list) or (num_classes is not None and len(names) != int(num_classes)):
+            size = len(names) if isinstance(names, list) else type(names).__name__
+            expected = f"{int(num_classes)} " if num_classes is not None else ""
+            raise ValueError(f"{path}: expected a list of {expected}class names (one per model output). Received: {size}")
+        return [str(name) for name in names]
+
+    def config_path(self) -> Path:
+        """`RUN/config.yaml` (the resolved config; `stadnet train --config RUN/config.yaml` repeats the run)."""
+        return self._existing(self.CONFIG, "the resolved config")
+
+    def config(self):
+        """The run's :class:`~stadnet_keras.config.StaDNetConfig` (`config.yaml`)."""
+        from stadnet_keras.config import load_config
+
+        return load_config(os.fspath(self.config_path()))
+
+    def data(self, required: bool = True) -> dict:
+        """`data.json`: the data the run used (`{}` when absent and not `required`)."""
+        if not required and not self.file(self.DATA).is_file():
+            return {}
+        document = read_json(self._existing(self.DATA, "the data the run used"), "data.json")
+        if not isinstance(document, dict):
+            raise ValueError(f"{self.file(self.DATA)}: expected a JSON object. Received: {type(document).__name__}")
+        return document
+
+    def _data_entry(self, key: str):
+        document = self.data()
+        if key not in document:
+            raise ValueError(f"{self.file(self.DATA)}: no {key!r} entry (written by `stadnet train`). Received: keys {sorted(document)}")
+        return document[key]
+
+    def layout(self) -> str:
+        """The 97-d layout of the run's pose vectors (`data.json`'s `layout`)."""
+        return str(self._data_entry("layout"))
+
+    def embeddings(self) -> list[Path]:
+        """The embeddings files the run was trained on (`data.json`'s `embeddings`; relative
+        paths are taken from the run directory).
+
+        Raises:
+            ValueError: no entry, or a file that no longer exists.
+        """
+        value = self._data_entry("embeddings")
+        items = [value] if isinstance(value, str) else list(value or [])
+        if not items or not all(isinstance(item, str) for item in items):
+            raise ValueError(f"{self.file(self.DATA)}: 'embeddings' must list the embeddings files. Received: {value!r}")
+        paths = [(self.path / Path(item).expanduser()).resolve() for item in items]
+        missing = [os.fspath(path) for path in paths if not path.is_file()]
+        if missing:
+            raise ValueError(
+                f"{self.file(self.DATA)}: embeddings file not found (pass --embeddings EMB.h5). Received: {missing[0]}"
+            )
+        return paths
+
+    def provenance(self) -> dict:
+        """`run.json`: seed, package `version`, `git_commit`, `started`, `command`, `strategy`,
+        `replicas`, `resumed` (a list of `{at, epoch, command}`)."""
+        return read_json(self._existing(self.RUN_INFO, "the run's seed, version and git commit"), "run.json")
+
+    def state(self) -> dict | None:
+        """`state.json` (`phase`, `phase_index`, `epoch`, `transferred`, `best`, `finished`, ...), or None."""
+        path = self.file(self.STATE)
+        return read_json(path, "state.json") if path.is_file() else None
+
+    def history(self) -> list[dict]:
+        """Rows of `history.csv` (:func:`read_history`); [] when the run has none."""
+        return read_history(self.file(self.HISTORY))
+
+    def evaluation_dir(self, split: str = "test") -> Path:
+        """`RUN/evaluation/<split>`: where `stadnet evaluate` writes by default."""
+        return self.path / self.EVALUATION / str(split)
+
+    # ------------------------------------------------------------------ write side (the trainer)
+    def create(self) -> "RunDirectory":
+        """Make the directory and `checkpoints/`; returns `self`."""
+        (self.path / self.CHECKPOINTS).mkdir(parents=True, exist_ok=True)
+        return self
+
+    def write_config(self, config) -> Path:
+        """`config.yaml` from a `StaDNetConfig` (its `to_yaml()`)."""
+        return atomic_write_text(self.file(self.CONFIG), config.to_yaml())
+
+    def write_provenance(self, seed: int, command: str, strategy: str = "default", replicas: int = 1,
+                         resume_epoch: int | None = None) -> dict:
+        """Write `run.json`: a new run's seed, package version and git commit, or (with
+        `resume_epoch`) one more entry in the `resumed` list of an existing run.
+
+        Returns:
+            The document written.
+        """
+        from stadnet_keras import __version__
+
+        now = time.strftime("%Y-%m-%dT%H:%M:%S")
+        path = self.file(self.RUN_INFO)
+        if resume_epoch is not None and path.is_file():
+            info = read_json(path, "run.json")
+            info.setdefault("resumed", []).append({"at": now, "epoch": int(resume_epoch), "command": command})
+        else:
+            info = {"seed": int(seed), "version": __version__, "git_commit": git_commit(), "started": now,
+                    "command": command, "strategy": strategy, "replicas": int(replicas), "resumed": []}
+        atomic_write_json(path, info)
+        return info
+
+    def write_class_names(self, names) -> Path:
+        """`class_names.json`."""
+        return atomic_write_json(self.file(self.CLASS_NAMES), [str(name) for name in names])
+
+    def write_data(self, document: dict) -> Path:
+        """`data.json` (must hold at least `embeddings`, `static_detector` and `layout`)."""
+        missing = [key for key in ("embeddings", "static_detector", "layout") if key not in document]
+        if missing:
+            raise ValueError(f"{self.file(self.DATA)}: data.json needs the keys {missing}. Received: keys {sorted(document)}")
+        return atomic_write_json(self.file(self.DATA), document, default=_plain_json)
+
+    def write_state(self, state: dict) -> Path:
+        """`state.json` (written last at every epoch end: the commit point of `--resume`)."""
+        return atomic_write_json(self.file(self.STATE), state)
+
+    def write_history(self, rows) -> Path:
+        """`history.csv` of `rows`."""
+        return atomic_write_text(self.file(self.HISTORY), history_text(rows))
+
+    def copy_static_detector(self, source) -> Path:
+        """Copy the detector file into `RUN/static_detector.keras` (once; an existing copy stays)."""
+        target = self.file(self.STATIC_DETECTOR)
+        if not target.exists():
+            with atomic_path(target) as temporary:
+                shutil.copy2(source, temporary)
+        return target
+
+    def save_model(self, model, name: str) -> Path:
+        """`model.save` into `RUN/<name>` (e.g. :attr:`LAST`, :attr:`HEAD`) through a temporary file."""
+        path = self.file(name)
+        with atomic_path(path) as temporary:
+            model.save(temporary, overwrite=True)
+        return path
+
+    def export_head(self, model=None) -> Path:
+        """`head.keras`: a copy of `checkpoints/best.keras` when `model` is None, else `model`."""
+        if model is not None:
+            return self.save_model(model, self.HEAD)
+        with atomic_path(self.file(self.HEAD)) as temporary:
+            shutil.copyfile(self.file(self.BEST), temporary)
+        return self.file(self.HEAD)
+
+    def describe(self) -> dict:
+        """What the notebooks show of a run: `run_dir`, `seed`, `git_commit`, `version`,
+        `command` (from `run.json`) and `epochs_per_phase` (from `history.csv`)."""
+        info = self.provenance()
+        phases: dict[str, int] = {}
+        for row in self.history():
+            phases[row["phase"]] = phases.get(row["phase"], 0) + 1
+        return {"run_dir": os.fspath(self.path), "seed": info.get("seed"), "git_commit": info.get("git_commit"),
+                "version": info.get("version"), "command": info.get("command"), "epochs_per_phase": phases}
