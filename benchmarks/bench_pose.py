@@ -285,7 +285,8 @@ def reference_dynamic(xy, present, depth, fps, layout="paper", reference_depth=1
 
 # --------------------------------------------------------------------------- pipelines
 def vectorised_filter(sequence):
-    return filter_pose(sequence, **FILTER_KWARGS)
+    # the paper's rules for every keypoint, as the per-joint reference (hands not moved with the wrist)
+    return filter_pose(sequence, hands_follow_wrist=False, **FILTER_KWARGS)
 
 
 def reference_filter_pose(sequence):
@@ -341,7 +342,7 @@ def run(repeats: int = 20, frames: int = FRAMES, seed: int = 0) -> dict:
     _check_same("descriptors", vectorised_descriptors(filtered.body, depth),
                 reference_descriptors(filtered.body, depth))
     # Streaming: after the same warm-up, one steady-state push of each form must agree.
-    stream = PoseStreamFilter(**FILTER_KWARGS)
+    stream = PoseStreamFilter(hands_follow_wrist=False, **FILTER_KWARGS)
     parts = ("body", "hand_left", "hand_right")
     references = [ReferenceStream(getattr(sequence, name).shape[1], **FILTER_KWARGS) for name in parts]
     stream.push(*(getattr(sequence, name)[0] for name in parts))

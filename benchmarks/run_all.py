@@ -132,7 +132,9 @@ BENCHMARKS = (
         "mediapipe", "bench_mediapipe.py", "MediaPipe Holistic pose extraction per frame",
         "`MediaPipeHolisticBackend.process_frame` (body + hands, video mode) on real IsoGD sample clips "
         "(320 x 240, `../shared/data/isogd_sample`), decoding not timed; the median is over all frames but "
-        "each clip's first (detector warm-up), which is reported apart.",
+        "each clip's first (detector warm-up and person choice), which is reported apart. Unprefixed figures: "
+        "the default person-locked backend; `full frame`: `person=None`, in the same run; `scene`: two clips "
+        "side by side (640 x 240), locked on the left person.",
         full={"clips": 5}, quick={"clips": 1, "max_frames": 20}, timeout_s=1800,
         headline=(("MediaPipe Holistic per frame, IsoGD 320 x 240", "median_ms_per_frame", None),),
     ),

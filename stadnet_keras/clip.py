@@ -31,8 +31,7 @@ from stadnet_keras.hands import (
     _crop_stream,
     box_sides,
     crop_matrices,
-    forearm_angles,
-    hand_centres,
+    hand_locations,
 )
 from stadnet_keras.pose.keypoints import PoseSequence
 
@@ -60,6 +59,9 @@ class VideoFeatures:
             iterator of unknown length that outlasts the pose, the frames read (= T).
         size: crop side ``S``.
         reference_height: rows of the reference frame used for all geometry.
+        hand_source: ``(T, 2)`` int8, where each hand centre came from: an index into
+            :data:`stadnet_keras.hands.CENTRE_SOURCES` (``hand``, ``pose_hand``,
+            ``held``, ``forearm``, ``wrist``, ``absent``).
     """
 
     x_dyn: np.ndarray
@@ -74,6 +76,7 @@ class VideoFeatures:
     video_frames: int
     size: int
     reference_height: float = REFERENCE_HEIGHT
+    hand_source: np.ndarray | None = None
 
 
 def _frame_source(video_or_frames) -> tuple[Iterator[np.ndarray], int, int, int | None, str]:
@@ -213,12 +216,17 @@ def video_features(
     scale = float(height) / float(reference_height)
     boxes = np.zeros((len(filtered), 2, 4), np.float32)
     presence, matrices = [], []
+    sources = np.zeros((len(filtered), 2), np.int8)
     for column, side in enumerate(SIDES):
-        hand = reference.hand_left if side == "left" else reference.hand_right
-        centres, present = hand_centres(reference.body, hand, side)
+        hand = getattr(reference, f"hand_{side}")
+        # a hand the filter shows where the raw input had none was carried over ("held")
+        seen = np.any(getattr(sequence, f"hand_{side}")[..., 2] > 0, axis=1)
+        located = hand_locations(reference.body, hand, side, pose_hand=getattr(reference, f"pose_hand_{side}"),
+                                 hand_held=~seen)
+        centres, present, angles = located["centres"], located["present"], located["angles"]
+        sources[:, column] = located["source"]
         hand_depth = np.where(_valid_depth(depths[side]), depths[side], neck_or_default)
         sides = box_sides(hand_depth, min_side=min_side, max_side=max_side)
-        angles = forearm_angles(reference.body, side)
         box = np.concatenate([centres * scale, (sides * scale)[:, None], angles[:, None]], axis=1)
         boxes[:, column] = np.where(present[:, None], box, 0.0)
         presence.append(present)
@@ -250,6 +258,7 @@ def video_features(
         video_frames=int(video_frames),
         size=size,
         reference_height=float(reference_height),
+        hand_source=sources[:count],
     )
 
 

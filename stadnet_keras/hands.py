@@ -9,10 +9,32 @@ up to interpolation.
 
 Definitions (DESIGN §4, "Hand crops"):
 
-- **Centre**: the mean of the present (filtered) hand keypoints (paper Eq. 9). When no
-  hand keypoint is present, the wrist moved half a forearm length further along
-  elbow -> wrist (``wrist + 0.5 * (wrist - elbow)``); when the elbow is missing too, the
-  wrist itself. With no hand keypoint and no wrist the hand is *absent*.
+- **Centre**, in this order of preference (:func:`hand_locations`, ``CENTRE_SOURCES``):
+
+  1. ``hand``: the mean of the present (filtered) 21 hand keypoints, when the hand
+     model saw the hand in this frame (paper Eq. 9);
+  2. ``pose_hand``: the pose model's own hand points (MediaPipe pose landmarks 15-22,
+     ``PoseSequence.pose_hand_*``), present in every frame the body is: the midpoint
+     of its index and pinky knuckle points, ``wrist + r * (knuckles - wrist)`` with
+     ``r = POSE_HAND_REACH = 1.0``;
+  3. ``held``: the mean of hand keypoints the skeleton filter carried over from an
+     earlier frame (moved with the wrist, :mod:`stadnet_keras.pose.filter`);
+  4. ``forearm``: the wrist moved half a forearm length further along elbow -> wrist
+     (``wrist + 0.5 * (wrist - elbow)``); ``wrist``: the wrist itself when the elbow
+     is missing;
+  5. with none of these the hand is *absent*.
+
+  Measured on IsoGD sample clips 1-20 against the automatic hand detector's boxes
+  (``benchmarks/check_hand_boxes.py``; clips 21-40 were kept for reporting), on the
+  same 359 boxes whose hand the hand model did not see: with the pose-model points the
+  box centre is inside our crop for 94.7 % of them (median distance 0.166 box
+  diagonals, 84.7 % within half a box side), with held keypoints (moved with the
+  wrist) then the forearm 93.0 % / 0.219 / 73.8 %, with the paper's held-in-place
+  keypoints then the forearm 82.7 % / 0.264 / 64.9 %; hence the order. ``r = 1.0``
+  (the knuckles' midpoint) was the best of 0.8-1.8 for the distance; 1.4 would match the
+  mean of the 21 keypoints, which lies further towards the fingertips than the detected
+  box centre. OpenPose input has no pose-model hand points, so for it the order is the
+  paper's (hand keypoints, then the forearm) with held keypoints moved with the wrist.
 - **Side** (reference-frame pixels): ``s = clip(fy * hand_extent / d_hand, s_min, s_max)``
   with ``fy = 1060`` (Kinect V2 colour camera, the camera the depth estimators model)
   and ``hand_extent = 0.26 m``. Defaults ``s_min = 48`` (a hand at 5.7 m, beyond the
@@ -24,7 +46,15 @@ Definitions (DESIGN §4, "Hand crops"):
   in degrees, counter-clockwise from the image x axis with image *up* positive
   (so ``90`` = forearm pointing up, ``0`` = pointing right); the crop is rotated by
   ``angle - 90`` so that elbow -> wrist points up in the crop. When the elbow or the
-  wrist is missing (or they coincide) the angle is ``90``: no rotation.
+  wrist is missing (or they coincide), the pose model's hand axis (wrist -> knuckles)
+  when it is known, else ``90``: no rotation. The hand axis is not used in place of the
+  forearm for every ``pose_hand`` frame: on clips 1-20 that changed 3 of 996 boxes
+  (+0.1 point inside), and the crops of one hand would then turn by the angle between
+  hand and forearm whenever the hand model blinks.
+- **Size** comes from the learned hand depth for every centre source (the paper's
+  rule). The pose-model hand points were tried as a size cue and are a worse one: on
+  clips 1-20 the wrist-to-knuckles length follows the detected box side with a median
+  absolute log-ratio of 0.24 (correlation 0.33), the depth-based side with 0.13 (0.61).
 - **Boxes** in original pixels: ``(centre_x, centre_y, side, angle)`` per hand.
 
 No Keras / TensorFlow import in this module.
@@ -45,9 +75,12 @@ from stadnet_keras.pose.keypoints import (
     L_WRIST,
     NUM_BODY_JOINTS,
     NUM_HAND_JOINTS,
+    NUM_POSE_HAND_POINTS,
+    POSE_HAND_INDEX,
+    POSE_HAND_PINKY,
+    POSE_HAND_WRIST,
     R_ELBOW,
     R_WRIST,
-
 )
 
 #: Focal length ``fy`` in pixels of the 1080-row reference camera (Kinect V2 colour).
@@ -65,6 +98,12 @@ REFERENCE_HEIGHT = 1080.0
 MIN_CROP_SIZE = 75
 #: Angle (degrees) meaning "forearm pointing up" = no rotation.
 UPRIGHT = 90.0
+#: Hand centre along the pose model's wrist -> knuckles axis, in units of that axis.
+POSE_HAND_REACH = 1.0
+
+#: Where a hand centre came from (``hand_locations(...)["source"]`` indexes this).
+CENTRE_SOURCES = ("absent", "hand", "pose_hand", "held", "forearm", "wrist")
+SOURCE_ABSENT, SOURCE_HAND, SOURCE_POSE_HAND, SOURCE_HELD, SOURCE_FOREARM, SOURCE_WRIST = range(len(CENTRE_SOURCES))
 
 SIDES = ("left", "right")
 _FOREARM = {"left": (L_ELBOW, L_WRIST), "right": (R_ELBOW, R_WRIST)}
@@ -103,7 +142,122 @@ def _check_size(size) -> int:
 
 
 # --------------------------------------------------------------------------- geometry
-def hand_centres(body, hand, side: str, threshold: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def _frames_match(name: str, array: np.ndarray, frames: int) -> None:
+    if array.shape[0] != frames:
+        raise ValueError(f"`{name}` must have as many frames as `body` ({frames}). Received: {array.shape[0]} frames")
+
+
+def _pose_hand_points(pose_hand, frames: int, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(knuckles (T, 2), present (T,))``: the pose model's wrist and knuckle midpoint, when all three are present."""
+    if pose_hand is None:
+        return np.zeros((frames, 2, 2), np.float64), np.zeros(frames, bool)
+    pose_hand = _points("pose_hand", pose_hand, NUM_POSE_HAND_POINTS)
+    _frames_match("pose_hand", pose_hand, frames)
+    needed = pose_hand[:, (POSE_HAND_WRIST, POSE_HAND_PINKY, POSE_HAND_INDEX)]
+    present = (needed[..., 2] > threshold).all(axis=1)
+    wrist = needed[:, 0, :2].astype(np.float64)
+    knuckles = (needed[:, 1, :2].astype(np.float64) + needed[:, 2, :2]) / 2.0
+    present &= np.abs(knuckles - wrist).sum(axis=1) > 1e-6
+    return np.stack([wrist, knuckles], axis=1), present
+
+
+def hand_locations(
+    body,
+    hand,
+    side: str,
+    threshold: float = 0.0,
+    pose_hand=None,
+    hand_held=None,
+    pose_hand_reach: float | None = None,
+) -> dict[str, np.ndarray]:
+    """Hand centres, orientations and where each came from, over ``T`` frames.
+
+    Order of preference per frame (the module docstring says why):
+
+    1. ``"hand"``: the mean of the present 21 hand keypoints *seen* in this frame;
+    2. ``"pose_hand"``: the pose model's own hand points,
+       ``wrist + pose_hand_reach * (knuckles - wrist)`` (``knuckles`` = midpoint of
+       its index and pinky points);
+    3. ``"held"``: the mean of hand keypoints the skeleton filter carried over from an
+       earlier frame (``hand_held``), moved with the wrist;
+    4. ``"forearm"``: ``wrist + 0.5 * (wrist - elbow)``; ``"wrist"``: the wrist alone
+       when the elbow is missing;
+    5. ``"absent"``: none of these.
+
+    Orientation: the forearm (elbow -> wrist) when both are present, as the paper;
+    else the pose model's hand axis (wrist -> knuckles) when it is present; else
+    upright (90).
+
+    Args:
+        body: ``(T, 25, 3)`` BODY_25 keypoints ``(x, y, confidence)``.
+        hand: ``(T, 21, 3)`` keypoints of that hand.
+        side: ``"left"`` or ``"right"`` (the person's own side, as ``hand`` is).
+        threshold: a keypoint is present when its confidence is ``> threshold``.
+        pose_hand: optional ``(T, 4, 3)`` pose-model hand points of that side
+            (:data:`~stadnet_keras.pose.keypoints.POSE_HAND_NAMES`).
+        hand_held: optional ``(T,)`` bool, the frames whose 21 hand keypoints were not
+            seen but carried by the filter (``None``: every present hand counts as seen).
+        pose_hand_reach: see step 2; ``None`` = :data:`POSE_HAND_REACH`.
+
+    Returns:
+        ``{"centres": (T, 2) float32, "present": (T,) bool, "angles": (T,) float32
+        degrees, "source": (T,) int8}`` with ``source`` an index into
+        :data:`CENTRE_SOURCES`.
+
+    Example:
+    >>> import numpy as np
+    >>> body = np.zeros((1, 25, 3)); body[0, 3] = (100, 200, 1); body[0, 4] = (100, 100, 1)
+    >>> pose_hand = np.array([[[100, 100, 1], [90, 80, 1], [110, 80, 1], [115, 90, 1]]])
+    >>> located = hand_locations(body, np.zeros((1, 21, 3)), "right", pose_hand=pose_hand, pose_hand_reach=1.5)
+    >>> located["centres"].tolist(), CENTRE_SOURCES[located["source"][0]]
+    ([[100.0, 70.0]], 'pose_hand')
+    """
+    elbow_index, wrist_index = _check_side(side)
+    body = _points("body", body, NUM_BODY_JOINTS)
+    hand = _points("hand", hand, NUM_HAND_JOINTS)
+    frames = body.shape[0]
+    _frames_match("hand", hand, frames)
+    reach = POSE_HAND_REACH if pose_hand_reach is None else float(pose_hand_reach)
+    hand_present = hand[..., 2] > threshold  # (T, 21)
+    count = hand_present.sum(axis=1)
+    mean = (hand[..., :2] * hand_present[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
+    has_hand = count > 0
+    held = np.zeros(frames, bool) if hand_held is None else np.asarray(hand_held, bool).reshape(-1)
+    _frames_match("hand_held", held, frames)
+    held &= has_hand
+    seen = has_hand & ~held
+
+    pose_points, has_pose_hand = _pose_hand_points(pose_hand, frames, threshold)
+    pose_centre = pose_points[:, 0] + reach * (pose_points[:, 1] - pose_points[:, 0])
+
+    elbow, wrist = body[:, elbow_index].astype(np.float64), body[:, wrist_index].astype(np.float64)
+    elbow_present, wrist_present = elbow[:, 2] > threshold, wrist[:, 2] > threshold
+    extended = np.where(elbow_present[:, None], wrist[:, :2] + 0.5 * (wrist[:, :2] - elbow[:, :2]), wrist[:, :2])
+
+    choices = (
+        (seen, mean, SOURCE_HAND),
+        (has_pose_hand, pose_centre, SOURCE_POSE_HAND),
+        (held, mean, SOURCE_HELD),
+        (wrist_present & elbow_present, extended, SOURCE_FOREARM),
+        (wrist_present, extended, SOURCE_WRIST),
+    )
+    centres = np.zeros((frames, 2), np.float64)
+    source = np.full(frames, SOURCE_ABSENT, np.int8)
+    for usable, values, code in choices:
+        use = usable & (source == SOURCE_ABSENT)
+        centres[use] = values[use]
+        source[use] = code
+
+    angles = forearm_angles(body, side, threshold)
+    forearm_known = _forearm_known(body, side, threshold)
+    axis = pose_points[:, 1] - pose_points[:, 0]
+    hand_axis = _angle_degrees(axis)
+    angles = np.where(~forearm_known & has_pose_hand, hand_axis, angles).astype(np.float32)
+    return {"centres": centres.astype(np.float32), "present": source != SOURCE_ABSENT, "angles": angles,
+            "source": source}
+
+
+def hand_centres(body, hand, side: str, threshold: float = 0.0, pose_hand=None, hand_held=None) -> tuple[np.ndarray, np.ndarray]:
     """Hand centres of one side over ``T`` frames (any pixel frame; the reference frame in the pipeline).
 
     Args:
@@ -111,11 +265,14 @@ def hand_centres(body, hand, side: str, threshold: float = 0.0) -> tuple[np.ndar
         hand: ``(T, 21, 3)`` keypoints of that hand.
         side: ``"left"`` or ``"right"`` (the person's own side, as ``hand`` is).
         threshold: a keypoint is present when its confidence is ``> threshold``.
+        pose_hand: optional ``(T, 4, 3)`` pose-model hand points (see :func:`hand_locations`).
+        hand_held: optional ``(T,)`` bool, frames whose hand keypoints the filter carried.
 
     Returns:
-        ``(centres (T, 2) float32, present (T,) bool)``: the mean of the present hand
-        keypoints; else ``wrist + 0.5 * (wrist - elbow)``; else the wrist when the elbow
-        is missing; ``(0, 0)`` and ``False`` when there is neither hand keypoint nor wrist.
+        ``(centres (T, 2) float32, present (T,) bool)``, in the order of preference of
+        :func:`hand_locations`: the mean of the present hand keypoints; the pose
+        model's hand points; ``wrist + 0.5 * (wrist - elbow)``; the wrist when the
+        elbow is missing; ``(0, 0)`` and ``False`` when there is none of them.
 
     Example:
     >>> import numpy as np
@@ -123,26 +280,21 @@ def hand_centres(body, hand, side: str, threshold: float = 0.0) -> tuple[np.ndar
     >>> hand_centres(body, np.zeros((1, 21, 3)), "right")[0].tolist()
     [[100.0, 50.0]]
     """
+    located = hand_locations(body, hand, side, threshold, pose_hand=pose_hand, hand_held=hand_held)
+    return located["centres"], located["present"]
+
+
+def _angle_degrees(delta: np.ndarray) -> np.ndarray:
+    """Inclination of image vectors ``(..., 2)`` to the horizontal, image up positive, in ``(-180, 180]``."""
+    angles = np.degrees(np.arctan2(-delta[..., 1], delta[..., 0])) + 0.0  # no negative zero
+    return np.where(angles <= -180.0, angles + 360.0, angles)
+
+
+def _forearm_known(body: np.ndarray, side: str, threshold: float) -> np.ndarray:
     elbow_index, wrist_index = _check_side(side)
-    body = _points("body", body, NUM_BODY_JOINTS)
-    hand = _points("hand", hand, NUM_HAND_JOINTS)
-    if hand.shape[0] != body.shape[0]:
-        raise ValueError(
-            f"`hand` must have as many frames as `body` ({body.shape[0]}). Received: {hand.shape[0]} frames"
-        )
-    hand_present = hand[..., 2] > threshold  # (T, 21)
-    count = hand_present.sum(axis=1)  # (T,)
-    weights = hand_present.astype(np.float64)
-    mean = (hand[..., :2] * weights[..., None]).sum(axis=1) / np.maximum(count, 1)[:, None]
-
-    elbow, wrist = body[:, elbow_index], body[:, wrist_index]
-    elbow_present, wrist_present = elbow[:, 2] > threshold, wrist[:, 2] > threshold
-    extended = wrist[:, :2] + 0.5 * (wrist[:, :2] - elbow[:, :2])
-    from_arm = np.where(elbow_present[:, None], extended, wrist[:, :2])
-
-    has_hand = count > 0
-    centres = np.where(has_hand[:, None], mean, np.where(wrist_present[:, None], from_arm, 0.0))
-    return centres.astype(np.float32), has_hand | wrist_present
+    elbow, wrist = body[:, elbow_index].astype(np.float64), body[:, wrist_index].astype(np.float64)
+    delta = wrist[:, :2] - elbow[:, :2]
+    return (elbow[:, 2] > threshold) & (wrist[:, 2] > threshold) & (np.abs(delta).sum(axis=1) > 1e-6)
 
 
 def forearm_angles(body, side: str, threshold: float = 0.0) -> np.ndarray:
@@ -160,12 +312,8 @@ def forearm_angles(body, side: str, threshold: float = 0.0) -> np.ndarray:
     """
     elbow_index, wrist_index = _check_side(side)
     body = _points("body", body, NUM_BODY_JOINTS)
-    elbow, wrist = body[:, elbow_index].astype(np.float64), body[:, wrist_index].astype(np.float64)
-    delta = wrist[:, :2] - elbow[:, :2]
-    known = (elbow[:, 2] > threshold) & (wrist[:, 2] > threshold) & (np.abs(delta).sum(axis=1) > 1e-6)
-    angles = np.degrees(np.arctan2(-delta[:, 1], delta[:, 0])) + 0.0  # no negative zero
-    angles = np.where(angles <= -180.0, angles + 360.0, angles)  # (-180, 180]
-    return np.where(known, angles, UPRIGHT).astype(np.float32)
+    delta = body[:, wrist_index, :2].astype(np.float64) - body[:, elbow_index, :2]
+    return np.where(_forearm_known(body, side, threshold), _angle_degrees(delta), UPRIGHT).astype(np.float32)
 
 
 def box_sides(
@@ -388,6 +536,8 @@ def crop_hands(
 
 
 __all__ = [
+    "CENTRE_SOURCES",
+    "POSE_HAND_REACH",
     "FOCAL_LENGTH",
     "HAND_EXTENT",
     "MIN_SIDE",
@@ -400,5 +550,6 @@ __all__ = [
     "crop_matrices",
     "forearm_angles",
     "hand_centres",
+    "hand_locations",
     "points_in_boxes",
 ]

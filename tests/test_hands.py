@@ -8,6 +8,7 @@ import pytest
 
 from stadnet_keras import clip
 from stadnet_keras.hands import (
+    CENTRE_SOURCES,
     FOCAL_LENGTH,
     HAND_EXTENT,
     box_sides,
@@ -15,6 +16,7 @@ from stadnet_keras.hands import (
     crop_matrices,
     forearm_angles,
     hand_centres,
+    hand_locations,
     points_in_boxes,
 )
 from stadnet_keras.pose.keypoints import (
@@ -116,6 +118,47 @@ def test_hand_centre_fallbacks_and_absence():
     np.testing.assert_array_equal(centres[2:], 0.0)
     _, right_present = hand_centres(body, no_hand, "right")
     assert right_present.tolist() == [False, False, False, True]
+
+
+def test_order_of_preference_hand_worked():
+    # Seven frames, one per branch; the right arm: elbow (100, 300) -> wrist (100, 200).
+    frames = 7
+    body = _body(frames, {R_ELBOW: (100, 300), R_WRIST: (100, 200)})
+    body[5, R_ELBOW] = 0.0  # wrist only
+    body[6, [R_ELBOW, R_WRIST]] = 0.0  # nothing
+    hand = np.zeros((frames, 21, 3), np.float32)
+    hand[[0, 2, 3]] = _hand_around(3, (120, 150), spread=4.0)
+    pose_hand = np.zeros((frames, 4, 3), np.float32)
+    # wrist (100, 200), pinky (80, 170), index (110, 160), thumb: knuckle midpoint (95, 165)
+    pose_hand[[0, 1, 2]] = [(100, 200, 0.9), (80, 170, 0.9), (110, 160, 0.9), (120, 180, 0.9)]
+    held = np.array([False, False, True, True, False, False, False])
+    located = hand_locations(body, hand, "right", pose_hand=pose_hand, hand_held=held)
+    sources = [CENTRE_SOURCES[code] for code in located["source"]]
+    # 0 seen hand; 1 pose points only; 2 held hand + pose points; 3 held hand only;
+    # 4 forearm; 5 wrist alone; 6 absent.
+    assert sources == ["hand", "pose_hand", "pose_hand", "held", "forearm", "wrist", "absent"]
+    expected = [(120, 150), (95, 165), (95, 165), (120, 150), (100, 150), (100, 200), (0, 0)]
+    np.testing.assert_allclose(located["centres"], expected, atol=1e-4)
+    assert located["present"].tolist() == [True] * 6 + [False]
+    # The forearm points up (90) wherever it is known; frame 5 has no elbow and no pose points.
+    np.testing.assert_allclose(located["angles"], [90.0] * 7, atol=1e-4)
+    # hand_centres is the same choice; without `hand_held` every present hand counts as seen.
+    centres, present = hand_centres(body, hand, "right", pose_hand=pose_hand, hand_held=held)
+    np.testing.assert_array_equal(centres, located["centres"])
+    np.testing.assert_allclose(hand_centres(body, hand, "right", pose_hand=pose_hand)[0][2], (120, 150), atol=1e-4)
+
+
+def test_pose_hand_reach_axis_and_missing_knuckle():
+    body = _body(3, {R_WRIST: (100, 200)})  # no elbow: the orientation comes from the hand axis
+    pose_hand = np.zeros((3, 4, 3), np.float32)
+    pose_hand[:, :3] = [(100, 200, 1), (90, 190, 1), (110, 190, 1)]  # knuckles 10 px above the wrist
+    pose_hand[2, 1] = 0.0  # a missing knuckle: the pose points are not used
+    located = hand_locations(body, np.zeros((3, 21, 3)), "right", pose_hand=pose_hand, pose_hand_reach=2.0)
+    np.testing.assert_allclose(located["centres"][:2], [(100, 180), (100, 180)], atol=1e-4)
+    assert CENTRE_SOURCES[located["source"][2]] == "wrist"
+    np.testing.assert_allclose(located["angles"], [90.0, 90.0, 90.0], atol=1e-4)  # wrist -> knuckles points up
+    pose_hand[1, :3, 0] += [0, 10, 10]  # knuckles up and to the right: 45 degrees
+    assert hand_locations(body, np.zeros((3, 21, 3)), "right", pose_hand=pose_hand)["angles"][1] == pytest.approx(45.0)
 
 
 # --------------------------------------------------------------------------- angles, sides

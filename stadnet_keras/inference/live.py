@@ -112,6 +112,49 @@ def scale_spotting(config: SpottingConfig, fps: float, reference_fps: float = 10
     )
 
 
+#: The inputs of a StaDNet head; Keras lists the inputs of a model built from a dict in this (sorted) order.
+HEAD_INPUTS = ("left_embedding", "pose", "right_embedding")
+
+
+def head_input_shapes(head) -> dict[str, tuple]:
+    """``{input name: per-sample shape}`` of a head, from ``head.inputs`` (names and shapes).
+
+    A model built from a dict of inputs reports ``input_shape`` as a list in Keras 3, so
+    the names come from the input tensors; an object without ``inputs`` (a wrapper)
+    may give ``input_shape`` as a dict, or as the list of the three shapes in the order
+    of :data:`HEAD_INPUTS`.
+
+    Args:
+        head: a StaDNet head (inputs ``left_embedding``, ``right_embedding``, ``pose``).
+
+    Returns:
+        e.g. ``{"left_embedding": (40, 1024), "pose": (40, 129), "right_embedding": (40, 1024)}``.
+
+    Raises:
+        ValueError: the head has no input named ``pose``.
+
+    Example:
+    >>> head_input_shapes(build_stadnet_head(249))["pose"]  # doctest: +SKIP
+    (40, 129)
+    """
+    tensors = getattr(head, "inputs", None)
+    if tensors:
+        shapes = {str(tensor.name).split(":")[0]: tuple(tensor.shape[1:]) for tensor in tensors}
+    else:
+        given = getattr(head, "input_shape", None)
+        if isinstance(given, dict):
+            shapes = {str(name): tuple(shape[1:]) for name, shape in given.items()}
+        elif isinstance(given, (list, tuple)) and len(given) == len(HEAD_INPUTS) and all(
+                isinstance(shape, (list, tuple)) for shape in given):
+            shapes = {name: tuple(shape[1:]) for name, shape in zip(HEAD_INPUTS, given)}
+        else:
+            shapes = {}
+    if "pose" not in shapes:
+        raise ValueError(f"StreamRecognizer: the head needs inputs named {', '.join(HEAD_INPUTS)}. "
+                         f"Received: {sorted(shapes) or getattr(head, 'input_shape', None)}")
+    return shapes
+
+
 class StreamRecognizer:
     """Online recognition: per-frame static gestures and spotted dynamic gestures.
 
@@ -165,8 +208,7 @@ class StreamRecognizer:
         self.top_k = int(top_k)
         self.keep_images = bool(keep_images)
         self.image_size = int(static_detector.input_shape[1])
-        shape = head.input_shape["pose"] if isinstance(head.input_shape, dict) else head.input_shape[2]
-        self.sequence_length = int(shape[1])
+        self.sequence_length = int(head_input_shapes(head)["pose"][0])
         self.filter_kwargs = dict(filter_kwargs or {})
         self.filter = PoseStreamFilter(**self.filter_kwargs)
         self.spotter = MotionSpotter(self.spotting)
@@ -213,14 +255,22 @@ class StreamRecognizer:
         return recognizer.warm_up() if warm_up else recognizer
 
     def warm_up(self) -> "StreamRecognizer":
-        """Run the detector and the head once on zeros, so the first frame and the first
-        gesture do not pay for graph tracing (seconds); returns ``self``."""
+        """Trace the static detector and the head before the first frame; returns ``self``.
+
+        Each model runs once on zeros of exactly the shapes and dtype :meth:`push` gives
+        it (a batch of two crops; one segment of ``T`` frames for every named head input,
+        :func:`head_input_shapes`), so neither the first frame nor the first gesture pays
+        for graph tracing (1.0-1.6 s for a 3 x 1024 head).
+
+        Example:
+        >>> recognizer = StreamRecognizer(head, detector, names, static_names, depth, fps=10, frame_height=240)  # doctest: +SKIP
+        >>> recognizer.warm_up().push(rgb, keypoints)                                                            # doctest: +SKIP
+        """
         self.static_detector.predict_on_batch(np.zeros((2, self.image_size, self.image_size, 3), np.float32))
-        shapes = self.head.input_shape
-        inputs = {name: np.zeros((1,) + tuple(int(size) for size in shapes[name][1:]), np.float32)
-                  for name in ("left_embedding", "right_embedding", "pose")} if isinstance(shapes, dict) else None
-        if inputs is not None:
-            self.head.predict_on_batch(inputs)
+        inputs = {name: np.zeros((1,) + tuple(self.sequence_length if size is None else int(size) for size in shape),
+                                 np.float32)
+                  for name, shape in head_input_shapes(self.head).items()}
+        self.head.predict_on_batch(inputs)
         return self
 
     @property
@@ -501,4 +551,4 @@ class StreamRecognizer:
             yield event.to_json()
 
 
-__all__ = ["FrameResult", "GestureEvent", "StreamRecognizer", "scale_spotting"]
+__all__ = ["FrameResult", "GestureEvent", "StreamRecognizer", "head_input_shapes", "scale_spotting"]

@@ -221,7 +221,8 @@ class Recognizer:
                 static[side][outside] = predicted * present[:, None]
         return {"dynamic": np.asarray(outputs["dynamic_gesture"])[0], "static_left": static["left"], "static_right": static["right"]}
 
-    def predict_video(self, video, pose_dir=None, top_k: int = 5, render=None, pose_format: str = "auto") -> dict:
+    def predict_video(self, video, pose_dir=None, top_k: int = 5, render=None, pose_format: str = "auto",
+                      true_label: str | None = None) -> dict:
         """Recognise the gestures of one clip.
 
         Args:
@@ -230,6 +231,8 @@ class Recognizer:
                 ``.pose`` file (else the pose backend runs).
             top_k: number of dynamic gestures reported.
             render: path of an overlay video (``.webm`` plays in browsers, ``.mp4``/``.avi``) or a ``.png`` frame to write.
+            true_label: the clip's true class name, when known: recorded as ``true_label``
+                and ``correct`` (top-1 equals it) and drawn on the overlay next to the prediction.
 
         Returns:
             A JSON-serialisable dict: ``video``, ``frames``, ``fps``, ``dynamic`` (top-k
@@ -263,6 +266,9 @@ class Recognizer:
                 "total": 1000.0 * (finished - started),
             },
         }
+        if true_label is not None:
+            result["true_label"] = str(true_label)
+            result["correct"] = result["dynamic"][0]["label"] == str(true_label)
         if render is not None:
             result["render"] = str(self.render(video, features, result, render))
         return result
@@ -281,8 +287,12 @@ class Recognizer:
             "right": [label(item["right"]) for item in result["static"]],
             "dynamic": f"{top['label']} ({top['probability']:.2f})",
         }
+        title = Path(str(video)).name
+        if result.get("true_label") is not None:  # the true label in the title, the verdict beside the prediction
+            title = f"{title}  true: {result['true_label']}"
+            labels["dynamic"] = f"predicted {labels['dynamic']}: {'right' if result['correct'] else 'wrong'}"
         frames = list(iter_frames(video, max_frames=features.num_frames))
-        overlay = render_overlay(frames, features.sequence, features.boxes, labels=labels, title=Path(str(video)).name)
+        overlay = render_overlay(frames, features.sequence, features.boxes, labels=labels, title=title)
         path = Path(path)
         if path.suffix.lower() == ".png":
             return save_png(path, overlay[len(overlay) // 2])

@@ -24,6 +24,49 @@ output, so either can feed the rest of the pipeline:
   OpenPose: ``hand_left`` wrists lie ~5 px from OpenPose's ``LWrist`` and ~140 px from
   its ``RWrist`` (``tests/pose/test_backends.py`` asserts it).
 
+**Person-locked extraction** (``person=``, default ``"center"``). Holistic follows one
+person and, when it loses them, re-detects whoever its detector prefers: with several
+people in view it jumps to a neighbour for a few frames. The backend therefore chooses
+the person itself and runs Holistic on a region of interest around them:
+
+1. *Choice* (first frame, and again when the person is lost): every person in the frame
+   is found with MediaPipe Pose in static-image mode, detect-and-blank (the person found
+   is blanked out and the frame searched again, at most ``max_people`` times; the pose
+   detector sees one person at a time). The rule is that of the OpenPose path,
+   :func:`stadnet_keras.pose.tracking.choose_person`: ``"center"`` (the most central,
+   largest upper body), ``"largest"``, ``"left"``, ``"right"`` or an integer (rank from
+   the image's left).
+2. *Region*: a square of ``roi_scale`` times the person's scale (shoulder width, or
+   0.55 times the upper-body size when that is larger), with the Neck at mid-width and
+   45 % of its height from the top: room for both arms stretched out and raised (an arm
+   is about two shoulder widths long). Parts outside the frame are black (Holistic
+   letterboxes its input to a square anyway). The people found at the choice other
+   than the chosen one are blanked out in that region (except where they overlap the
+   chosen person's own box), so Holistic cannot lock onto them. When the chosen person
+   was alone, or the square holds the whole frame, the frame itself is processed,
+   exactly as without a lock: on single-person IsoGD clips a region smaller than the
+   frame (a small or off-centre person) lost hand detections near the frame border
+   (clip 17: 30 hand detections in full frame, 0 in its 247-pixel region).
+3. *Following*: Holistic (video mode) runs on the region of every frame; landmarks are
+   mapped back to frame pixels (points outside the region or the frame are missing).
+   The region is re-centred (and, when it is in use, Holistic's tracking reset) only
+   when the Neck drifted more than a tenth of the region's side, so Holistic tracks in
+   a still image frame.
+4. *Lost*: no pose in the region, or a Neck more than one person scale away from the
+   last one (another person) -> the people are found again on the whole frame and the
+   one nearest the last Neck (within two scales) is taken, and the frame is processed
+   in the new region. Only when the person has been lost for more than
+   ``reacquire_after`` frames (10, one second at IsoGD's 10 fps) does the rule choose
+   again among whoever is there; until then a frame without the chosen person is all
+   missing: a missing frame (the skeleton filter bridges short gaps) is better than a
+   neighbour's skeleton. (The OpenPose path, which sees every person in every frame,
+   re-chooses at once.)
+
+``person=None`` runs Holistic on the full frame with no choice (the behaviour before
+the lock). On single-person video the keypoints are those of full-frame Holistic; the
+choice costs two static Pose calls on the first frame (``benchmarks/bench_mediapipe.py``
+times both, and the region on two-person scenes).
+
 Only ``model_complexity=1`` works out of the box: its pose model ships inside the
 ``mediapipe`` wheel, while complexity 0 and 2 make MediaPipe download a model at run
 time, which this package never does (they work if that model file is already there).
@@ -45,7 +88,8 @@ from typing import Iterable
 
 import numpy as np
 
-from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.keypoints import KEYPOINT_FIELDS, NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.tracking import check_person, choose_person, person_anchors, shoulder_widths, upper_body_size
 
 #: BODY_25 index -> MediaPipe Pose landmark index, for the joints both models have.
 BODY25_FROM_MEDIAPIPE = {
@@ -73,8 +117,23 @@ BODY25_FROM_MEDIAPIPE = {
 }
 #: BODY_25 joints built as midpoints of two MediaPipe-mapped BODY_25 joints.
 BODY25_MIDPOINTS = {1: (2, 5), 8: (9, 12)}  # Neck = shoulders, MidHip = hips
+#: MediaPipe Pose landmarks of each hand, in the order of ``POSE_HAND_NAMES`` (wrist, pinky, index, thumb).
+POSE_HAND_FROM_MEDIAPIPE = {"left": (15, 17, 19, 21), "right": (16, 18, 20, 22)}
 
 NUM_MEDIAPIPE_POSE_LANDMARKS = 33
+#: MediaPipe Pose landmarks of the upper body and hands (nose .. right thumb) and hips: a person's box.
+_BOX_LANDMARKS = np.arange(25)
+
+#: Side of the person-locked region, in person scales (shoulder widths); see the module docstring.
+ROI_SCALE = 5.0
+#: Where the Neck sits in the region, as fractions of its side (from the left, from the top).
+ROI_ANCHOR = (0.5, 0.45)
+#: The region is re-centred when the Neck drifted more than this fraction of its side.
+ROI_DEADBAND = 0.1
+#: Most people looked for when choosing (detect-and-blank rounds).
+MAX_PEOPLE = 4
+#: Frames a lost person is looked for where they were before the rule chooses again (1 s at 10 fps).
+REACQUIRE_AFTER = 10
 
 _BODY_TARGETS = np.array(sorted(BODY25_FROM_MEDIAPIPE), dtype=np.int64)
 _BODY_SOURCES = np.array([BODY25_FROM_MEDIAPIPE[index] for index in _BODY_TARGETS], dtype=np.int64)
@@ -100,11 +159,7 @@ def _import_holistic():
 
 
 def _empty_person() -> dict[str, np.ndarray]:
-    return {
-        "body": np.zeros((NUM_BODY_JOINTS, 3), np.float32),
-        "hand_left": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
-        "hand_right": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
-    }
+    return {name: np.zeros((joints, 3), np.float32) for name, joints in KEYPOINT_FIELDS}
 
 
 def _landmark_array(landmarks, count: int) -> np.ndarray | None:
@@ -121,6 +176,27 @@ def _inside(points_xy: np.ndarray, width: int, height: int) -> np.ndarray:
     return (
         (points_xy[:, 0] >= 0) & (points_xy[:, 0] < width) & (points_xy[:, 1] >= 0) & (points_xy[:, 1] < height)
     )
+
+
+def _pose_landmarks(landmarks) -> np.ndarray:
+    landmarks = np.asarray(landmarks, np.float32)
+    if landmarks.shape != (NUM_MEDIAPIPE_POSE_LANDMARKS, 3):
+        raise ValueError(
+            f"MediaPipe pose landmarks must have shape ({NUM_MEDIAPIPE_POSE_LANDMARKS}, 3). "
+            f"Received: shape {landmarks.shape}"
+        )
+    return landmarks
+
+
+def _to_pixels(points: np.ndarray, width: int, height: int, visibility_threshold: float) -> np.ndarray:
+    """Normalised ``(x, y, visibility)`` -> pixels; below the threshold or outside the frame -> ``(0, 0, 0)``."""
+    pixels = np.empty(points.shape, np.float32)
+    pixels[:, 0] = points[:, 0] * width
+    pixels[:, 1] = points[:, 1] * height
+    pixels[:, 2] = np.clip(points[:, 2], 0.0, 1.0)
+    keep = (pixels[:, 2] >= visibility_threshold) & (pixels[:, 2] > 0) & _inside(pixels, width, height)
+    pixels[~keep] = 0.0
+    return pixels
 
 
 def mediapipe_pose_to_body25(
@@ -145,24 +221,43 @@ def mediapipe_pose_to_body25(
     >>> [round(float(value), 3) for value in mediapipe_pose_to_body25(landmarks, 100, 100)[1]]  # Neck
     [50.0, 50.0, 0.8]
     """
-    landmarks = np.asarray(landmarks, np.float32)
-    if landmarks.shape != (NUM_MEDIAPIPE_POSE_LANDMARKS, 3):
-        raise ValueError(
-            f"MediaPipe pose landmarks must have shape ({NUM_MEDIAPIPE_POSE_LANDMARKS}, 3). "
-            f"Received: shape {landmarks.shape}"
-        )
+    landmarks = _pose_landmarks(landmarks)
     body = np.zeros((NUM_BODY_JOINTS, 3), np.float32)
-    source = landmarks[_BODY_SOURCES]
-    body[_BODY_TARGETS, 0] = source[:, 0] * width
-    body[_BODY_TARGETS, 1] = source[:, 1] * height
-    body[_BODY_TARGETS, 2] = np.clip(source[:, 2], 0.0, 1.0)
-    keep = (body[:, 2] >= visibility_threshold) & (body[:, 2] > 0) & _inside(body, width, height)
-    body[~keep] = 0.0
+    body[_BODY_TARGETS] = _to_pixels(landmarks[_BODY_SOURCES], width, height, visibility_threshold)
     for target, (first, second) in BODY25_MIDPOINTS.items():
         if body[first, 2] > 0 and body[second, 2] > 0:
             body[target, :2] = (body[first, :2] + body[second, :2]) / 2
             body[target, 2] = min(body[first, 2], body[second, 2])
     return body
+
+
+def mediapipe_pose_hands(
+    landmarks: np.ndarray, width: int, height: int, visibility_threshold: float = 0.3
+) -> dict[str, np.ndarray]:
+    """The pose model's own hand points (landmarks 15-22) -> ``{"pose_hand_left", "pose_hand_right"}`` ``(4, 3)`` pixels.
+
+    Same rules as :func:`mediapipe_pose_to_body25`: visibility is the confidence, and a
+    point below ``visibility_threshold`` or outside the frame is missing.
+
+    Args:
+        landmarks: ``(33, 3)`` MediaPipe Pose landmarks ``(x, y, visibility)``, normalised.
+        width: frame width in pixels.
+        height: frame height in pixels.
+        visibility_threshold: points with lower visibility are missing.
+
+    Returns:
+        ``{"pose_hand_left": (4, 3), "pose_hand_right": (4, 3)}`` float32, rows in the
+        order of :data:`~stadnet_keras.pose.keypoints.POSE_HAND_NAMES`.
+
+    Example:
+    >>> import numpy as np
+    >>> landmarks = np.zeros((33, 3), np.float32); landmarks[19] = (0.5, 0.25, 0.9)
+    >>> [round(float(value), 3) for value in mediapipe_pose_hands(landmarks, 200, 100)["pose_hand_left"][2]]
+    [100.0, 25.0, 0.9]
+    """
+    landmarks = _pose_landmarks(landmarks)
+    return {f"pose_hand_{side}": _to_pixels(landmarks[list(indices)], width, height, visibility_threshold)
+            for side, indices in POSE_HAND_FROM_MEDIAPIPE.items()}
 
 
 def mediapipe_hand_to_openpose(
@@ -197,8 +292,124 @@ def _check_frame(frame, index) -> np.ndarray:
     return np.ascontiguousarray(frame)
 
 
+# --------------------------------------------------------------------------- person lock
+def _holistic_person(results, width: int, height: int, visibility_threshold: float, hand_confidence: float) -> dict:
+    """One Holistic result -> person dict (every :data:`KEYPOINT_FIELDS` field) in pixels of its image."""
+    person = _empty_person()
+    pose = _landmark_array(results.pose_landmarks, NUM_MEDIAPIPE_POSE_LANDMARKS)
+    if pose is not None:
+        person["body"] = mediapipe_pose_to_body25(pose, width, height, visibility_threshold)
+        person.update(mediapipe_pose_hands(pose, width, height, visibility_threshold))
+    for side in ("left", "right"):
+        hand = _landmark_array(getattr(results, f"{side}_hand_landmarks"), NUM_HAND_JOINTS)
+        person[f"hand_{side}"] = mediapipe_hand_to_openpose(hand, width, height, hand_confidence)
+    return person
+
+
+def _shift_person(person: dict, offset_x: float, offset_y: float, width: int, height: int) -> dict:
+    """Move a person from region pixels to frame pixels; points that land outside the frame are missing."""
+    moved = {}
+    for name, points in person.items():
+        points = points.copy()
+        present = points[:, 2] > 0
+        points[present, 0] += offset_x
+        points[present, 1] += offset_y
+        points[present & ~_inside(points, width, height)] = 0.0
+        moved[name] = points
+    return moved
+
+
+def _person_box(person: dict, width: int, height: int, margin: float = 0.15) -> tuple[int, int, int, int] | None:
+    """``(x0, y0, x1, y1)`` around every present keypoint, grown by ``margin`` of its larger side, clipped to the frame."""
+    points = np.concatenate([points[points[:, 2] > 0, :2] for points in person.values()])
+    if len(points) < 2:
+        return None
+    low, high = points.min(axis=0), points.max(axis=0)
+    grow = margin * float(max(high - low)) + 2.0
+    x0, y0 = np.floor(low - grow).astype(int)
+    x1, y1 = np.ceil(high + grow).astype(int)
+    return max(0, x0), max(0, y0), min(width, x1), min(height, y1)
+
+
+def _person_scale(body: np.ndarray) -> float:
+    """Shoulder width, or 0.55 times the upper-body size when that is larger (a turned torso); 0 if unknown."""
+    return float(max(shoulder_widths(body[None])[0], 0.55 * upper_body_size(body[None])[0]))
+
+
+def _blank_others(image: np.ndarray, others, own_box, offset_x: int, offset_y: int) -> None:
+    """Black out the other people's boxes (frame pixels) in a region image at ``offset``, except the own box."""
+    height, width = image.shape[:2]
+
+    def window(box):
+        x0, y0, x1, y1 = box
+        return (slice(min(max(y0 - offset_y, 0), height), min(max(y1 - offset_y, 0), height)),
+                slice(min(max(x0 - offset_x, 0), width), min(max(x1 - offset_x, 0), width)))
+
+    kept = None
+    if own_box is not None:
+        own = window(own_box)
+        kept = image[own].copy()
+    for box in others:
+        image[window(box)] = 0
+    if kept is not None:
+        image[own] = kept
+
+
+class _PeopleFinder:
+    """Every person of a frame: MediaPipe Pose in static-image mode, detect, blank out, repeat.
+
+    Args:
+        model_complexity: the pose landmark model (as the Holistic backend's).
+        min_detection_confidence: the pose detector's threshold.
+        visibility_threshold: as :func:`mediapipe_pose_to_body25`.
+        max_people: most detect-and-blank rounds.
+    """
+
+    def __init__(self, model_complexity: int, min_detection_confidence: float, visibility_threshold: float,
+                 max_people: int):
+        mediapipe, _ = _import_holistic()
+        self._pose = mediapipe.solutions.pose.Pose(
+            static_image_mode=True,
+            model_complexity=model_complexity,
+            smooth_landmarks=False,
+            enable_segmentation=False,
+            min_detection_confidence=min_detection_confidence,
+        )
+        self._finalizer = weakref.finalize(self, self._pose.close)
+        self.visibility_threshold = visibility_threshold
+        self.max_people = max_people
+
+    def close(self) -> None:
+        self._finalizer()
+
+    def find(self, frame: np.ndarray) -> list[dict]:
+        """People of an ``(H, W, 3)`` RGB frame: ``[{"body": (25, 3), "pose_hand_*": (4, 3), "box": (x0, y0, x1, y1)}]``."""
+        height, width = frame.shape[:2]
+        image = frame.copy()
+        people = []
+        for _ in range(self.max_people):
+            landmarks = _landmark_array(self._pose.process(image).pose_landmarks, NUM_MEDIAPIPE_POSE_LANDMARKS)
+            if landmarks is None:
+                break
+            person = {"body": mediapipe_pose_to_body25(landmarks, width, height, self.visibility_threshold)}
+            person.update(mediapipe_pose_hands(landmarks, width, height, self.visibility_threshold))
+            outline = landmarks[_BOX_LANDMARKS].copy()  # every upper-body landmark, however visible
+            outline[:, 0] *= width
+            outline[:, 1] *= height
+            outline[:, 2] = 1.0
+            outline[~_inside(outline, width, height)] = 0.0
+            box = _person_box({"outline": outline}, width, height)
+            if box is None or not person_anchors(person["body"][None])[1][0]:
+                break
+            person["box"] = box
+            people.append(person)
+            x0, y0, x1, y1 = box
+            image[y0:y1, x0:x1] = 0
+        return people
+
+
 class MediaPipeHolisticBackend:
-    """MediaPipe Holistic as an OpenPose-compatible pose extractor (one person).
+    """MediaPipe Holistic as an OpenPose-compatible pose extractor (one person, person-locked).
 
     Args:
         model_complexity: pose landmark model, 0, 1 or 2. Only 1 ships inside the
@@ -216,9 +427,16 @@ class MediaPipeHolisticBackend:
         static_image_mode: treat every frame independently (no tracking, slower);
             ``False`` (default) is MediaPipe's video mode.
         smooth_landmarks: MediaPipe's temporal landmark smoothing (video mode only).
+        person: which person to follow: ``"center"`` (default), ``"largest"``,
+            ``"left"``, ``"right"``, an integer (rank from the image's left, 0-based), or
+            ``None`` for full-frame Holistic without a choice (module docstring).
+        roi_scale: side of the person-locked region in person scales (shoulder widths).
+        max_people: most people looked for when choosing.
+        reacquire_after: frames the chosen person may stay lost (searched for near
+            where they were last seen) before the rule chooses again.
 
     Example:
-    >>> with MediaPipeHolisticBackend() as backend:  # doctest: +SKIP
+    >>> with MediaPipeHolisticBackend(person="left") as backend:  # doctest: +SKIP
     ...     sequence = backend.extract_video("clip.mp4")
     >>> sequence.body.shape  # doctest: +SKIP
     (149, 25, 3)
@@ -238,6 +456,10 @@ class MediaPipeHolisticBackend:
         hand_confidence: float = 1.0,
         static_image_mode: bool = False,
         smooth_landmarks: bool = True,
+        person: str | int | None = "center",
+        roi_scale: float = ROI_SCALE,
+        max_people: int = MAX_PEOPLE,
+        reacquire_after: int = REACQUIRE_AFTER,
     ):
         if model_complexity not in _POSE_MODEL_FILES:
             raise ValueError(f"`model_complexity` must be 0, 1 or 2. Received: model_complexity={model_complexity!r}")
@@ -251,6 +473,13 @@ class MediaPipeHolisticBackend:
                 raise ValueError(f"`{name}` must be in [0, 1]. Received: {name}={value!r}")
         if float(hand_confidence) <= 0.0:
             raise ValueError(f"`hand_confidence` must be > 0 (0 means missing). Received: hand_confidence={hand_confidence!r}")
+        person = None if person is None else check_person(person)
+        if not (np.isfinite(roi_scale) and float(roi_scale) >= 1.0):
+            raise ValueError(f"`roi_scale` must be >= 1 (person scales). Received: roi_scale={roi_scale!r}")
+        for name, value in (("max_people", max_people), ("reacquire_after", reacquire_after)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < (1 if name == "max_people" else 0):
+                raise ValueError(f"`{name}` must be a {'positive' if name == 'max_people' else 'non-negative'} integer. "
+                                 f"Received: {name}={value!r}")
         mediapipe, holistic = _import_holistic()
         model_file = Path(mediapipe.__file__).parent / _POSE_MODEL_FILES[model_complexity]
         if not model_file.exists():
@@ -266,6 +495,13 @@ class MediaPipeHolisticBackend:
         self.hand_confidence = float(hand_confidence)
         self.static_image_mode = bool(static_image_mode)
         self.smooth_landmarks = bool(smooth_landmarks)
+        self.person = person
+        self.roi_scale = float(roi_scale)
+        self.max_people = int(max_people)
+        self.reacquire_after = int(reacquire_after)
+        self._finder = None  # built on first use (person-locked only)
+        self._lock = None  # the chosen person's region and last position, see _locked_frame
+        self.last_region = None  # (x0, y0, side) of the last frame's region; None = the full frame
         self._holistic = holistic.Holistic(
             static_image_mode=self.static_image_mode,
             model_complexity=self.model_complexity,
@@ -290,14 +526,21 @@ class MediaPipeHolisticBackend:
             "hand_confidence": self.hand_confidence,
             "static_image_mode": self.static_image_mode,
             "smooth_landmarks": self.smooth_landmarks,
+            "person": self.person,
+            "roi_scale": self.roi_scale,
+            "max_people": self.max_people,
+            "reacquire_after": self.reacquire_after,
         }
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
-        """Release the MediaPipe graph (idempotent)."""
+        """Release the MediaPipe graphs (idempotent)."""
         if self._holistic is not None:
             self._holistic = None
             self._finalizer()
+        if self._finder is not None:
+            self._finder.close()
+            self._finder = None
 
     def __enter__(self) -> "MediaPipeHolisticBackend":
         return self
@@ -312,32 +555,160 @@ class MediaPipeHolisticBackend:
         if not self._fresh:
             self._holistic.reset()
             self._fresh = True
+        self._lock = None
+        self.last_region = None
 
     # ------------------------------------------------------------------ extraction
-    def process_frame(self, rgb, index: int | None = None) -> dict[str, np.ndarray]:
-        """Keypoints of the person in one RGB frame (streaming: frames in temporal order).
+    def holistic_results(self, rgb, index: int | None = None):
+        """MediaPipe's own Holistic output for one RGB frame, before any mapping (frames in temporal order).
 
         Args:
             rgb: ``(H, W, 3)`` uint8 RGB image.
             index: frame number, only used in error messages.
 
         Returns:
-            ``{"body": (25, 3), "hand_left": (21, 3), "hand_right": (21, 3)}`` float32 in
-            pixels of ``rgb``; all missing when nobody is detected.
+            MediaPipe's result: ``pose_landmarks``, ``left_hand_landmarks``,
+            ``right_hand_landmarks`` (normalised landmark lists, or ``None``), ...;
+            :func:`stadnet_keras.pose.landmarks_json.record_mediapipe_json` saves them.
         """
         if self._holistic is None:
             raise ValueError("this MediaPipeHolisticBackend is closed. Received: a call after close()")
-        frame = _check_frame(rgb, index)
-        height, width = frame.shape[:2]
-        results = self._holistic.process(frame)
+        results = self._holistic.process(_check_frame(rgb, index))
         self._fresh = False
-        person = _empty_person()
-        pose = _landmark_array(results.pose_landmarks, NUM_MEDIAPIPE_POSE_LANDMARKS)
-        if pose is not None:
-            person["body"] = mediapipe_pose_to_body25(pose, width, height, self.visibility_threshold)
-        for side in ("left", "right"):
-            hand = _landmark_array(getattr(results, f"{side}_hand_landmarks"), NUM_HAND_JOINTS)
-            person[f"hand_{side}"] = mediapipe_hand_to_openpose(hand, width, height, self.hand_confidence)
+        return results
+
+    def process_frame(self, rgb, index: int | None = None) -> dict[str, np.ndarray]:
+        """Keypoints of the chosen person in one RGB frame (streaming: frames in temporal order).
+
+        Args:
+            rgb: ``(H, W, 3)`` uint8 RGB image.
+            index: frame number, only used in error messages.
+
+        Returns:
+            ``{"body": (25, 3), "hand_left": (21, 3), "hand_right": (21, 3),
+            "pose_hand_left": (4, 3), "pose_hand_right": (4, 3)}`` float32 in pixels of
+            ``rgb``; all missing when nobody (or not the chosen person) is detected.
+        """
+        frame = _check_frame(rgb, index)
+        if self.person is None:
+            height, width = frame.shape[:2]
+            results = self.holistic_results(frame, index)
+            return _holistic_person(results, width, height, self.visibility_threshold, self.hand_confidence)
+        if self._holistic is None:
+            raise ValueError("this MediaPipeHolisticBackend is closed. Received: a call after close()")
+        return self._locked_frame(frame)
+
+    # ------------------------------------------------------------------ person lock
+    def _choose(self, frame: np.ndarray, near: dict | None, near_only: bool = False) -> bool:
+        """Find the people of ``frame`` and lock onto one: the one nearest ``near``'s Neck, else the rule.
+
+        With ``near_only`` nobody is chosen when no one is near ``near``'s Neck.
+        """
+        if self._finder is None:
+            self._finder = _PeopleFinder(self.model_complexity, self.min_detection_confidence,
+                                         self.visibility_threshold, self.max_people)
+        height, width = frame.shape[:2]
+        people = self._finder.find(frame)
+        self._lock = None
+        if not people:
+            return False
+        bodies = np.stack([person["body"] for person in people])
+        anchors, valid = person_anchors(bodies)
+        pick = -1
+        if near is not None:
+            distance = np.where(valid, np.linalg.norm(anchors - near["anchor"], axis=1), np.inf)
+            nearest = int(np.argmin(distance))
+            if distance[nearest] <= 2.0 * near["scale"]:
+                pick = nearest
+        if pick < 0 and not near_only:
+            pick = choose_person(bodies, anchors, valid, width, height, self.person)
+        if pick < 0:
+            return False
+        chosen = people[pick]
+        scale = _person_scale(chosen["body"]) or (near["scale"] if near else 0.25 * height)
+        self._lock = {
+            "anchor": anchors[pick].astype(np.float64),
+            "scale": float(scale),
+            "own_box": chosen["box"],
+            "others": [person["box"] for number, person in enumerate(people) if number != pick],
+        }
+        self._place_region()
+        return True
+
+    def _place_region(self, reset: bool = True) -> None:
+        """Centre the lock's region on its anchor (side ``roi_scale`` scales); ``reset`` restarts Holistic's tracking."""
+        lock = self._lock
+        side = max(int(round(self.roi_scale * lock["scale"])), 16)
+        lock["region"] = (
+            int(round(lock["anchor"][0] - ROI_ANCHOR[0] * side)),
+            int(round(lock["anchor"][1] - ROI_ANCHOR[1] * side)),
+            side,
+        )
+        lock["region_anchor"] = lock["anchor"].copy()
+        if reset:
+            self._holistic.reset()
+            self._fresh = True
+
+    def _region_person(self, frame: np.ndarray) -> dict:
+        """Holistic on the lock's region (others blanked out), mapped back to frame pixels."""
+        lock = self._lock
+        height, width = frame.shape[:2]
+        x0, y0, side = lock["region"]
+        # alone in view, or a region holding the whole frame: process the frame itself
+        whole = not lock["others"] or (x0 <= 0 and y0 <= 0 and x0 + side >= width and y0 + side >= height)
+        if whole:
+            offset_x = offset_y = 0
+            image = frame.copy() if lock["others"] else frame
+            self.last_region = None
+        else:
+            offset_x, offset_y = x0, y0
+            image = np.zeros((side, side, 3), np.uint8)
+            left, top, right, bottom = max(x0, 0), max(y0, 0), min(x0 + side, width), min(y0 + side, height)
+            if right > left and bottom > top:
+                image[top - y0 : bottom - y0, left - x0 : right - x0] = frame[top:bottom, left:right]
+            self.last_region = (x0, y0, side)
+        if lock["others"]:
+            _blank_others(image, lock["others"], lock["own_box"], offset_x, offset_y)
+        results = self._holistic.process(np.ascontiguousarray(image))
+        self._fresh = False
+        person = _holistic_person(results, image.shape[1], image.shape[0], self.visibility_threshold,
+                                  self.hand_confidence)
+        return _shift_person(person, offset_x, offset_y, width, height) if not whole else person
+
+    def _on_track(self, person: dict) -> np.ndarray | None:
+        """The person's anchor when it is the locked person (within one scale of the last Neck), else ``None``."""
+        anchors, valid = person_anchors(person["body"][None])
+        if not valid[0] or np.linalg.norm(anchors[0] - self._lock["anchor"]) > self._lock["scale"]:
+            return None
+        return anchors[0].astype(np.float64)
+
+    def _locked_frame(self, frame: np.ndarray) -> dict:
+        height, width = frame.shape[:2]
+        if self._lock is None and not self._choose(frame, near=None):
+            self.last_region = None
+            return _empty_person()
+        person = self._region_person(frame)
+        anchor = self._on_track(person)
+        if anchor is None:  # lost, or another person: find the people again
+            previous = self._lock
+            previous["lost"] = previous.get("lost", 0) + 1
+            if not self._choose(frame, near=previous, near_only=previous["lost"] <= self.reacquire_after):
+                self._lock = previous  # not there now: keep looking where the person was
+                return _empty_person()
+            person = self._region_person(frame)
+            anchor = self._on_track(person)
+            if anchor is None:
+                return _empty_person()
+        lock = self._lock
+        lock["lost"] = 0
+        lock["anchor"] = anchor
+        scale = _person_scale(person["body"])
+        if scale > 0:
+            lock["scale"] = scale
+        lock["own_box"] = _person_box(person, width, height) or lock["own_box"]
+        if np.linalg.norm(anchor - lock["region_anchor"]) > ROI_DEADBAND * lock["region"][2]:
+            # from the next frame; Holistic's tracking restarts only when it sees the region
+            self._place_region(reset=bool(lock["others"]))
         return person
 
     def _run(self, frames: Iterable[np.ndarray]) -> tuple[list[dict[str, np.ndarray]], int, int]:
@@ -359,15 +730,8 @@ class MediaPipeHolisticBackend:
 
     @staticmethod
     def _sequence(people, fps, width, height, source) -> PoseSequence:
-        return PoseSequence(
-            body=np.stack([person["body"] for person in people]),
-            hand_left=np.stack([person["hand_left"] for person in people]),
-            hand_right=np.stack([person["hand_right"] for person in people]),
-            fps=fps,
-            width=width,
-            height=height,
-            source=source,
-        )
+        arrays = {name: np.stack([person[name] for person in people]) for name, _ in KEYPOINT_FIELDS}
+        return PoseSequence(fps=fps, width=width, height=height, source=source, **arrays)
 
     def extract_frames(self, frames: Iterable[np.ndarray], fps: float, source: str = "<frames>") -> PoseSequence:
         """Keypoints of a whole clip given as RGB frames (tracking state reset first).
@@ -433,5 +797,6 @@ __all__ = [
     "MediaPipeHolisticBackend",
     "get_backend",
     "mediapipe_hand_to_openpose",
+    "mediapipe_pose_hands",
     "mediapipe_pose_to_body25",
 ]

@@ -74,11 +74,38 @@ equations where they disagree):
 - *Initial window.* Before the first frame the window is all missing; with the edge
   replication above, a keypoint present in the first frame is back-filled at once.
 
-A consequence worth knowing (and tested): for ``r̄ >= 1``, after every step each
+A consequence worth knowing (and tested): for ``r̄ >= 1``, after every step each body
 keypoint's window is either entirely present or entirely missing, because a missing
 frame after a fully present window is always copied (or the whole window wiped), and a
 present frame after a fully missing window back-fills it. Renormalised smoothing over a
-*partially* present window therefore only happens with ``max_replacements=0``.
+*partially* present window therefore only happens with ``max_replacements=0``, or for
+a hand keypoint that was dropped (below).
+
+**Hands: held keypoints follow the wrist** (:func:`filter_pose`, ``anchors`` of
+:func:`filter_keypoints`). The rules above are the paper's; they apply unchanged to the
+body and to the pose model's own hand points. For the 21 keypoints of each hand they
+apply with one difference: a hand keypoint that is copied (case 1) or back-filled
+(case 2b) moves with its body wrist (``LWrist`` for ``hand_left``, ``RWrist`` for
+``hand_right``) instead of staying where it was seen,
+
+- copy: ``p_K = p_{K-1} + (w_K - w_{K-1})``;
+- back-fill: ``p_k = p_K + (w_k - w_K)`` for the earlier frames ``k``,
+
+with the wrist ``w`` as the same step leaves it (a wrist that was itself copied has not
+moved, so the hand stays put: the paper's behaviour). When the wrist is missing in one
+of the two frames its motion is unknown and the hand keypoint is *dropped* there (not
+copied, not back-filled) rather than held at a stale place. Counter, wipe, smoothing and
+edge replication are unchanged, so the streaming and offline forms are still one
+recursion and stay bit-identical.
+
+Why hands differ: a body joint goes missing for a moment (an occlusion, a low score),
+so holding it still is a good guess; the 21-point hand model (MediaPipe's as
+OpenPose's) loses the hand precisely when it moves fast or turns, while the body model
+still follows the wrist. Held in place for up to ``r̄ = 7`` frames (0.7 s at 10 fps),
+the copies float near where the arm was: on IsoGD sample clips 1-20, crops built on
+held hand keypoints contained the hand detector's box centre in 78 % of the cases
+(232 boxes), against 99 % when the hand was seen; moved with the wrist, 92 % (243 boxes;
+``benchmarks/check_hand_boxes.py``, the rest of the pipeline as before).
 
 Shapes: ``points`` are ``(T, J, 3)`` ``(x, y, confidence)``; a keypoint is present when
 its confidence is ``> threshold``. Outputs are ``float32`` with missing keypoints
@@ -95,13 +122,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.keypoints import KEYPOINT_FIELDS, L_WRIST, R_WRIST, PoseSequence
 
 __all__ = [
     "gaussian_weights",
     "filter_keypoints",
     "SkeletonFilter",
     "filter_pose",
+    "pose_anchors",
     "PoseStreamFilter",
 ]
 
@@ -127,6 +155,30 @@ def _check_parameters(window, max_replacements, sigma, threshold) -> tuple[int, 
     if not np.isfinite(threshold):
         raise ValueError(f"`threshold` must be a finite confidence. Received: threshold={threshold!r}")
     return int(window), int(max_replacements), float(sigma), float(threshold)
+
+
+def _check_anchors(anchors, num_joints: int) -> np.ndarray | None:
+    """``(J,)`` int64 anchor index per keypoint (-1 = none), or ``None`` when no keypoint has one."""
+    if anchors is None:
+        return None
+    array = np.asarray(anchors)
+    if (
+        array.shape != (num_joints,)
+        or not np.issubdtype(array.dtype, np.integer)
+        or np.any((array < -1) | (array >= num_joints))
+    ):
+        raise ValueError(
+            f"`anchors` must be ({num_joints},) integers in [-1, {num_joints}) (-1 = no anchor). "
+            f"Received: shape {array.shape}, dtype {array.dtype}"
+        )
+    array = array.astype(np.int64)
+    followers = np.flatnonzero(array >= 0)
+    if np.any(array[array[followers]] >= 0) or np.any(array[followers] == followers):
+        raise ValueError(
+            "`anchors`: an anchor must not follow another keypoint itself. "
+            f"Received: anchors={array.tolist()}"
+        )
+    return array if followers.size else None
 
 
 def gaussian_weights(window: int = 7, sigma: float = 1.0) -> np.ndarray:
@@ -164,12 +216,18 @@ def _smooth(values: np.ndarray, present: np.ndarray, weights: np.ndarray) -> np.
 
 
 class _ReplacementWindow:
-    """Window state of Eqs. 1-2 for ``J`` keypoints, vectorised over keypoints."""
+    """Window state of Eqs. 1-2 for ``J`` keypoints, vectorised over keypoints.
 
-    def __init__(self, num_joints: int, window: int, max_replacements: int):
+    ``anchors`` (``(J,)`` int, -1 = none) names, per keypoint, the keypoint whose motion
+    it follows when it is copied or back-filled (see "Hands" in the module docstring).
+    """
+
+    def __init__(self, num_joints: int, window: int, max_replacements: int, anchors: np.ndarray | None = None):
         self.num_joints = num_joints
         self.window = window
         self.max_replacements = max_replacements
+        self.anchors = None if anchors is None else np.asarray(anchors, np.int64)
+        self.followers = None if anchors is None else np.flatnonzero(self.anchors >= 0)
         self.reset()
 
     def reset(self) -> None:
@@ -203,7 +261,39 @@ class _ReplacementWindow:
         if backfill.any():
             values[:-1, backfill] = values[-1, backfill]
             present[:-1, backfill] = True
+        if self.followers is not None and self.followers.size and (copy.any() or backfill.any()):
+            copy = self._follow(copy, backfill)
         self.counter = np.where(copy, self.counter + 1, 0)
+
+    def _follow(self, copy: np.ndarray, backfill: np.ndarray) -> np.ndarray:
+        """Move copied / back-filled followers with their anchor; drop them where it is unknown.
+
+        Runs after every keypoint's own step, so the anchors' values are final for this
+        frame. Returns the copy mask without the dropped copies.
+        """
+        values, present = self.values, self.present
+        followers, anchors = self.followers, self.anchors[self.followers]
+        copied = copy[followers]
+        if copied.any():
+            joints, anchor = followers[copied], anchors[copied]
+            known = present[-1, anchor] & present[-2, anchor]
+            values[-1, joints[known], :2] += values[-1, anchor[known], :2] - values[-2, anchor[known], :2]
+            dropped = joints[~known]
+            values[-1, dropped] = 0.0
+            present[-1, dropped] = False
+            copy = copy.copy()
+            copy[dropped] = False
+        filled = backfill[followers]
+        if filled.any():
+            joints, anchor = followers[filled], anchors[filled]
+            known = present[:-1, anchor] & present[-1, anchor][None, :]  # (K-1, n)
+            shift = values[:-1, anchor, :2] - values[-1, anchor, :2][None, :, :]
+            moved = values[:-1, joints]
+            moved[..., :2] += shift
+            moved[~known] = 0.0
+            values[:-1, joints] = moved
+            present[:-1, joints] = known
+        return copy
 
 
 def _as_frames(points, num_joints: int | None, name: str) -> np.ndarray:
@@ -231,6 +321,7 @@ def filter_keypoints(
     max_replacements: int = 7,
     sigma: float = 1.0,
     threshold: float = 0.0,
+    anchors=None,
 ) -> np.ndarray:
     """Skeleton filter over a whole sequence (offline form), edges replicated.
 
@@ -245,6 +336,9 @@ def filter_keypoints(
         max_replacements: ``r̄``, the most consecutive copies of a keypoint.
         sigma: Gaussian standard deviation in frames.
         threshold: confidence threshold of presence.
+        anchors: optional ``(J,)`` integers: the keypoint each keypoint follows while it is
+            copied or back-filled (``-1`` = none, the paper's rules unchanged); see
+            "Hands" in the module docstring.
 
     Returns:
         ``(T, J, 3)`` float32, missing keypoints ``(0, 0, 0)``. Equal, bit for bit, to the
@@ -263,11 +357,12 @@ def filter_keypoints(
     output = np.zeros((count, num_joints, _CHANNELS), np.float32)
     if count == 0:
         return output
+    anchors = _check_anchors(anchors, num_joints)
     values, present = _prepare(frames, threshold)
     half = (window - 1) // 2
     order = np.clip(np.arange(count + 2 * half) - half, 0, count - 1)
     weights = gaussian_weights(window, sigma)
-    state = _ReplacementWindow(num_joints, window, max_replacements)
+    state = _ReplacementWindow(num_joints, window, max_replacements, anchors)
 
     chunk = min(_CHUNK, count)
     window_values = np.empty((chunk, window, num_joints, _CHANNELS), np.float32)
@@ -303,6 +398,8 @@ class SkeletonFilter:
         max_replacements: ``r̄``.
         sigma: Gaussian standard deviation in frames.
         threshold: confidence threshold of presence.
+        anchors: optional ``(J,)`` anchor keypoint per keypoint (``-1`` = none), as in
+            :func:`filter_keypoints`.
 
     Example:
     >>> import numpy as np
@@ -319,6 +416,7 @@ class SkeletonFilter:
         max_replacements: int = 7,
         sigma: float = 1.0,
         threshold: float = 0.0,
+        anchors=None,
     ):
         if isinstance(num_joints, bool) or not isinstance(num_joints, (int, np.integer)) or num_joints < 1:
             raise ValueError(f"`num_joints` must be a positive integer. Received: num_joints={num_joints!r}")
@@ -328,9 +426,10 @@ class SkeletonFilter:
         self.max_replacements = max_replacements
         self.sigma = sigma
         self.threshold = threshold
+        self.anchors = _check_anchors(anchors, self.num_joints)
         self.delay = (window - 1) // 2
         self._weights = gaussian_weights(window, sigma)
-        self._state = _ReplacementWindow(self.num_joints, window, max_replacements)
+        self._state = _ReplacementWindow(self.num_joints, window, max_replacements, self.anchors)
         self.reset()
 
     def get_config(self) -> dict:
@@ -340,6 +439,7 @@ class SkeletonFilter:
             "max_replacements": self.max_replacements,
             "sigma": self.sigma,
             "threshold": self.threshold,
+            "anchors": None if self.anchors is None else self.anchors.tolist(),
         }
 
     def reset(self) -> None:
@@ -396,27 +496,53 @@ class SkeletonFilter:
 
 
 # --------------------------------------------------------------------------- body + hands
-_PARTS = (("body", NUM_BODY_JOINTS), ("hand_left", NUM_HAND_JOINTS), ("hand_right", NUM_HAND_JOINTS))
+_PARTS = KEYPOINT_FIELDS  # body, hand_left, hand_right, pose_hand_left, pose_hand_right
+_WRIST_OF = {"hand_left": L_WRIST, "hand_right": R_WRIST}
 
 
-def filter_pose(sequence: PoseSequence, **kwargs) -> PoseSequence:
-    """:func:`filter_keypoints` on the body and both hands of a :class:`PoseSequence`.
+def pose_anchors(hands_follow_wrist: bool = True) -> np.ndarray | None:
+    """Anchors of the joined ``body + hands + pose-hand points`` keypoints (``(75,)``, -1 = none).
 
-    Keypoints are filtered independently of each other, so the body and the hands are
-    filtered in one pass over their ``25 + 21 + 21`` keypoints (the same numbers as three
-    separate calls, with a third of the per-frame overhead).
+    Each 21-point hand keypoint follows the body wrist of its side (BODY_25 ``LWrist`` /
+    ``RWrist``); the body and the pose model's hand points follow nothing (the paper's
+    rules). ``hands_follow_wrist=False`` gives ``None``: the paper's rules for all.
+    """
+    if not hands_follow_wrist:
+        return None
+    anchors = []
+    for name, joints in _PARTS:
+        anchors.append(np.full(joints, _WRIST_OF.get(name, -1), np.int64))
+    return np.concatenate(anchors)
+
+
+def filter_pose(sequence: PoseSequence, hands_follow_wrist: bool = True, **kwargs) -> PoseSequence:
+    """:func:`filter_keypoints` on every keypoint field of a :class:`PoseSequence`.
+
+    The body, both 21-point hands and the pose model's hand points are filtered in one
+    pass over their ``25 + 21 + 21 + 4 + 4`` keypoints (the same numbers as separate
+    calls, with a fifth of the per-frame overhead). Body keypoints follow the paper's
+    rules exactly; a 21-point hand keypoint that is copied or back-filled moves with its
+    body wrist (see "Hands" in the module docstring).
 
     Args:
         sequence: the raw sequence.
+        hands_follow_wrist: move held hand keypoints with the wrist (default); ``False``
+            applies the paper's rules unchanged to the hands too.
         **kwargs: ``window``, ``max_replacements``, ``sigma``, ``threshold``.
 
     Returns:
         A new sequence with the same metadata and filtered keypoints.
+
+    Example:
+    >>> import numpy as np
+    >>> from stadnet_keras.pose.keypoints import PoseSequence
+    >>> filter_pose(PoseSequence(np.zeros((5, 25, 3)), fps=10.0)).pose_hand_left.shape
+    (5, 4, 3)
     """
     if not isinstance(sequence, PoseSequence):
         raise ValueError(f"filter_pose expects a PoseSequence. Received: {type(sequence).__name__}")
     joined = np.concatenate([getattr(sequence, name) for name, _ in _PARTS], axis=1)
-    filtered = filter_keypoints(joined, **kwargs)
+    filtered = filter_keypoints(joined, anchors=pose_anchors(hands_follow_wrist), **kwargs)
     return sequence.replace(**_split(filtered, axis=1))
 
 
@@ -426,9 +552,10 @@ def _split(points: np.ndarray, axis: int) -> dict[str, np.ndarray]:
 
 
 class PoseStreamFilter:
-    """Streaming :func:`filter_pose`: body and both hands through one :class:`SkeletonFilter`.
+    """Streaming :func:`filter_pose`: every keypoint field through one :class:`SkeletonFilter`.
 
     Args:
+        hands_follow_wrist: as in :func:`filter_pose`.
         **kwargs: ``window``, ``max_replacements``, ``sigma``, ``threshold``.
 
     Example:
@@ -437,11 +564,13 @@ class PoseStreamFilter:
     >>> stream.push(np.zeros((25, 3)), np.zeros((21, 3)), np.zeros((21, 3))) is None
     True
     >>> [part.shape for part in stream.flush()[0]]
-    [(25, 3), (21, 3), (21, 3)]
+    [(25, 3), (21, 3), (21, 3), (4, 3), (4, 3)]
     """
 
-    def __init__(self, **kwargs):
-        self.filter = SkeletonFilter(sum(joints for _, joints in _PARTS), **kwargs)
+    def __init__(self, hands_follow_wrist: bool = True, **kwargs):
+        self.filter = SkeletonFilter(
+            sum(joints for _, joints in _PARTS), anchors=pose_anchors(hands_follow_wrist), **kwargs
+        )
         self.delay = self.filter.delay
         self._frames = 0
 
@@ -449,15 +578,24 @@ class PoseStreamFilter:
         self.filter.reset()
         self._frames = 0
 
-    def _unpack(self, joined: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _unpack(self, joined: np.ndarray) -> tuple[np.ndarray, ...]:
         parts = _split(joined, axis=0)
         return tuple(parts[name] for name, _ in _PARTS)
 
-    def push(self, body, hand_left, hand_right) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """Enter one frame; return ``(body (25,3), hand_left (21,3), hand_right (21,3))`` delayed, or ``None``."""
+    def push(self, body, hand_left, hand_right, pose_hand_left=None, pose_hand_right=None) -> tuple[np.ndarray, ...] | None:
+        """Enter one frame; return its five fields ``filter.delay`` frames back, or ``None``.
+
+        Args:
+            body: ``(25, 3)``; hand_left, hand_right: ``(21, 3)``; pose_hand_left,
+                pose_hand_right: ``(4, 3)`` or ``None`` (all missing).
+
+        Returns:
+            ``(body, hand_left, hand_right, pose_hand_left, pose_hand_right)`` of the frame
+            ``delay`` frames back, or ``None`` while the window fills.
+        """
         arrays = []
-        for (name, joints), part in zip(_PARTS, (body, hand_left, hand_right)):
-            array = np.asarray(part, dtype=np.float32)
+        for (name, joints), part in zip(_PARTS, (body, hand_left, hand_right, pose_hand_left, pose_hand_right)):
+            array = np.zeros((joints, _CHANNELS), np.float32) if part is None else np.asarray(part, dtype=np.float32)
             if array.shape != (joints, _CHANNELS):
                 raise ValueError(
                     f"frame {self._frames}: `{name}` must have shape ({joints}, 3) as (x, y, confidence). "
@@ -468,8 +606,8 @@ class PoseStreamFilter:
         output = self.filter.push(np.concatenate(arrays, axis=0))
         return None if output is None else self._unpack(output)
 
-    def flush(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """The pending frames as ``(body, hand_left, hand_right)`` tuples, then reset."""
+    def flush(self) -> list[tuple[np.ndarray, ...]]:
+        """The pending frames as five-field tuples (see :meth:`push`), then reset."""
         outputs = [self._unpack(output) for output in self.filter.flush()]
         self._frames = 0
         return outputs

@@ -2,20 +2,32 @@
 
 Data schema (every array is ``float32``; ``T`` frames):
 
-==============  ===============  ==================================================
-field           shape            meaning
-==============  ===============  ==================================================
-``body``        ``(T, 25, 3)``   BODY_25 keypoints ``(x, y, confidence)``, pixels
-``hand_left``   ``(T, 21, 3)``   the person's own left hand (OpenPose convention)
-``hand_right``  ``(T, 21, 3)``   the person's own right hand
-``fps``         scalar           frames per second of the source
-``width``,      scalars          frame size in pixels of the source
+===================  ===============  =============================================
+field                shape            meaning
+===================  ===============  =============================================
+``body``             ``(T, 25, 3)``   BODY_25 keypoints ``(x, y, confidence)``, pixels
+``hand_left``        ``(T, 21, 3)``   the person's own left hand (OpenPose convention)
+``hand_right``       ``(T, 21, 3)``   the person's own right hand
+``pose_hand_left``   ``(T, 4, 3)``    the *pose model's* points of the left hand:
+                                      wrist, pinky, index, thumb (see below)
+``pose_hand_right``  ``(T, 4, 3)``    the same for the right hand
+``fps``              scalar           frames per second of the source
+``width``,           scalars          frame size in pixels of the source
 ``height``
-==============  ===============  ==================================================
+===================  ===============  =============================================
 
 A keypoint is *missing* when its confidence is 0 (OpenPose writes ``0,0,0``) or below
 a threshold given to :func:`present_mask`. COCO-18 files are mapped to BODY_25 indices
 (both share indices 0-7, which is all the upper body needs).
+
+**Pose-model hand points** (``pose_hand_*``, not part of BODY_25). MediaPipe's pose
+model locates four points of each hand in every frame it sees the body (its landmarks
+15-22: wrist, pinky knuckle, index knuckle, thumb tip), also when its separate 21-point
+hand model finds no hand (a fist, a hand seen edge-on, a blurred fast swing). They
+are kept apart from ``hand_left`` / ``hand_right`` because they are coarser and are
+not what OpenPose calls a hand; :mod:`stadnet_keras.hands` uses them for the hand
+centre and orientation when the 21 points are absent. OpenPose output has no such
+points: they are all missing there (``None`` gives zeros).
 
 No Keras import in this module: ``stadnet_keras.pose`` is plain NumPy.
 """
@@ -36,6 +48,21 @@ BODY_25_NAMES = (
 )
 NUM_BODY_JOINTS = 25
 NUM_HAND_JOINTS = 21
+#: Points of each hand located by the pose model itself (``pose_hand_left`` / ``_right``).
+POSE_HAND_NAMES = ("wrist", "pinky", "index", "thumb")
+NUM_POSE_HAND_POINTS = len(POSE_HAND_NAMES)
+POSE_HAND_WRIST, POSE_HAND_PINKY, POSE_HAND_INDEX, POSE_HAND_THUMB = range(NUM_POSE_HAND_POINTS)
+
+#: Every keypoint field of a :class:`PoseSequence`, with its number of points.
+KEYPOINT_FIELDS = (
+    ("body", NUM_BODY_JOINTS),
+    ("hand_left", NUM_HAND_JOINTS),
+    ("hand_right", NUM_HAND_JOINTS),
+    ("pose_hand_left", NUM_POSE_HAND_POINTS),
+    ("pose_hand_right", NUM_POSE_HAND_POINTS),
+)
+#: The optional fields (all missing when not given).
+_OPTIONAL_FIELDS = KEYPOINT_FIELDS[1:]
 
 NOSE, NECK, R_SHOULDER, R_ELBOW, R_WRIST, L_SHOULDER, L_ELBOW, L_WRIST = range(8)
 
@@ -83,6 +110,9 @@ class PoseSequence:
         hand_left: ``(T, 21, 3)`` keypoints of the person's own left hand, or ``None``
             for all-missing.
         hand_right: ``(T, 21, 3)`` keypoints of the person's own right hand, or ``None``.
+        pose_hand_left: ``(T, 4, 3)`` the pose model's wrist, pinky, index and thumb
+            points of the left hand, or ``None`` (all missing; OpenPose has none).
+        pose_hand_right: ``(T, 4, 3)`` the same for the right hand, or ``None``.
         fps: frames per second of the source.
         width: frame width in pixels (0 when unknown).
         height: frame height in pixels (0 when unknown).
@@ -102,15 +132,17 @@ class PoseSequence:
     width: int = 0
     height: int = 0
     source: str = "<array>"
+    pose_hand_left: np.ndarray | None = None
+    pose_hand_right: np.ndarray | None = None
 
     def __post_init__(self):
         self.body = _as_points("body", self.body, NUM_BODY_JOINTS, self.source)
         frames = self.body.shape[0]
-        for name in ("hand_left", "hand_right"):
+        for name, joints in _OPTIONAL_FIELDS:
             value = getattr(self, name)
             if value is None:
-                value = np.zeros((frames, NUM_HAND_JOINTS, 3), np.float32)
-            value = _as_points(name, value, NUM_HAND_JOINTS, self.source)
+                value = np.zeros((frames, joints, 3), np.float32)
+            value = _as_points(name, value, joints, self.source)
             if value.shape[0] != frames:
                 raise ValueError(
                     f"{self.source}: `{name}` must have as many frames as `body` ({frames}). "
@@ -135,12 +167,7 @@ class PoseSequence:
             if not -len(self) <= index < len(self):
                 raise IndexError(f"{self.source}: frame {index} out of range for {len(self)} frames")
             index = slice(index, index + 1 if index != -1 else None)
-        return dataclasses.replace(
-            self,
-            body=self.body[index],
-            hand_left=self.hand_left[index],
-            hand_right=self.hand_right[index],
-        )
+        return dataclasses.replace(self, **{name: getattr(self, name)[index] for name, _ in KEYPOINT_FIELDS})
 
     @property
     def frame_size(self) -> tuple[int, int]:
@@ -152,22 +179,20 @@ class PoseSequence:
         return dataclasses.replace(self, **changes)
 
     def copy(self) -> "PoseSequence":
-        return self.replace(
-            body=self.body.copy(), hand_left=self.hand_left.copy(), hand_right=self.hand_right.copy()
-        )
+        return self.replace(**{name: getattr(self, name).copy() for name, _ in KEYPOINT_FIELDS})
+
+    def keypoints(self) -> dict[str, np.ndarray]:
+        """``{field: array}`` of every keypoint field (:data:`KEYPOINT_FIELDS`), not copied."""
+        return {name: getattr(self, name) for name, _ in KEYPOINT_FIELDS}
 
     def present(self, threshold: float = 0.0) -> dict[str, np.ndarray]:
-        """Presence masks ``{"body": (T, 25), "hand_left": (T, 21), "hand_right": (T, 21)}``."""
-        return {
-            "body": present_mask(self.body, threshold),
-            "hand_left": present_mask(self.hand_left, threshold),
-            "hand_right": present_mask(self.hand_right, threshold),
-        }
+        """Presence masks ``{"body": (T, 25), "hand_left": (T, 21), ..., "pose_hand_right": (T, 4)}``."""
+        return {name: present_mask(getattr(self, name), threshold) for name, _ in KEYPOINT_FIELDS}
 
     def with_threshold(self, threshold: float) -> "PoseSequence":
         """A copy in which keypoints with confidence ``<= threshold`` are zeroed (missing)."""
         arrays = {}
-        for name in ("body", "hand_left", "hand_right"):
+        for name, _ in KEYPOINT_FIELDS:
             points = getattr(self, name).copy()
             points[~present_mask(points, threshold)] = 0.0
             arrays[name] = points
@@ -185,7 +210,7 @@ class PoseSequence:
             )
         scale = np.float32(reference_height / self.height)
         arrays = {}
-        for name in ("body", "hand_left", "hand_right"):
+        for name, _ in KEYPOINT_FIELDS:
             points = getattr(self, name).copy()
             points[..., :2] *= scale
             arrays[name] = points
@@ -205,7 +230,5 @@ class PoseSequence:
             raise ValueError("concatenate needs at least one sequence. Received: []")
         first = sequences[0]
         return first.replace(
-            body=np.concatenate([s.body for s in sequences]),
-            hand_left=np.concatenate([s.hand_left for s in sequences]),
-            hand_right=np.concatenate([s.hand_right for s in sequences]),
+            **{name: np.concatenate([getattr(s, name) for s in sequences]) for name, _ in KEYPOINT_FIELDS}
         )

@@ -19,13 +19,15 @@ from typing import Iterable
 import numpy as np
 
 from stadnet_keras.io import atomic_write_text
-from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, NUM_POSE_HAND_POINTS, PoseSequence
 from stadnet_keras.pose.tracking import track_person
 
 #: COCO-18 keypoint index -> BODY_25 index (COCO has no MidHip nor feet).
 COCO18_TO_BODY25 = (0, 1, 2, 3, 4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18)
 
 _FRAME_INDEX = re.compile(r"(\d{12})_keypoints\.json$")
+#: Extra per-person keys (not OpenPose's; other readers ignore them): the pose model's hand points.
+POSE_HAND_KEYS = {"pose_hand_left": "pose_hand_left_keypoints_2d", "pose_hand_right": "pose_hand_right_keypoints_2d"}
 
 
 # --------------------------------------------------------------------------- OpenPose JSON
@@ -72,7 +74,11 @@ def parse_openpose_people(document: dict, path: str = "<json>") -> list[dict[str
         for side in ("left", "right"):
             hand_key = f"hand_{side}_keypoints_2d" if f"hand_{side}_keypoints_2d" in person else f"hand_{side}_keypoints"
             hands[side] = _parse_flat(person.get(hand_key), NUM_HAND_JOINTS, path, hand_key)
-        result.append({"body": body, "hand_left": hands["left"], "hand_right": hands["right"]})
+        entry = {"body": body, "hand_left": hands["left"], "hand_right": hands["right"]}
+        for name, extra_key in POSE_HAND_KEYS.items():  # written by `stadnet extract-pose` (MediaPipe)
+            if person.get(extra_key):
+                entry[name] = _parse_flat(person[extra_key], NUM_POSE_HAND_POINTS, path, extra_key)
+        result.append(entry)
     return result
 
 
@@ -129,6 +135,7 @@ def read_openpose_dir(
     height: int = 0,
     person: str | int = "track",
     start_at_zero: bool = True,
+    choose: str | int = "center",
 ) -> PoseSequence:
     """Read a folder of OpenPose JSON frames into a :class:`PoseSequence`.
 
@@ -140,6 +147,9 @@ def read_openpose_dir(
         person: ``"track"`` follows one person through frames holding several
             (:func:`stadnet_keras.pose.tracking.track_person`); an integer takes that
             index in every frame's ``people`` list.
+        choose: with ``"track"``, whom to follow (:func:`stadnet_keras.pose.tracking.track_person`'s
+            ``person``): ``"center"``, ``"largest"``, ``"left"``, ``"right"`` or the rank
+            from the image's left.
         start_at_zero: frame ``t`` of the result is file index ``t`` (missing leading
             files become empty frames), as for a video decoded from its first frame.
             With ``False`` the sequence starts at the first file found.
@@ -154,7 +164,7 @@ def read_openpose_dir(
     if start_at_zero and first > 0:
         frames = [[] for _ in range(first)] + frames
     if person == "track":
-        chosen = track_person(frames, width=width, height=height)
+        chosen = track_person(frames, width=width, height=height, person=choose)
     else:
         index = int(person)
         empty = {
@@ -163,10 +173,13 @@ def read_openpose_dir(
             "hand_right": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
         }
         chosen = [people[index] if len(people) > index else empty for people in frames]
+    extras = {name: np.stack([p.get(name, np.zeros((NUM_POSE_HAND_POINTS, 3), np.float32)) for p in chosen])
+              for name in POSE_HAND_KEYS}
     return PoseSequence(
         body=np.stack([p["body"] for p in chosen]),
         hand_left=np.stack([p["hand_left"] for p in chosen]),
         hand_right=np.stack([p["hand_right"] for p in chosen]),
+        **extras,
         fps=fps,
         width=width,
         height=height,
@@ -193,6 +206,8 @@ def openpose_document(people: Iterable[dict[str, np.ndarray]], version: float = 
                 "face_keypoints_3d": [],
                 "hand_left_keypoints_3d": [],
                 "hand_right_keypoints_3d": [],
+                **{key: _flat(person[name]) for name, key in POSE_HAND_KEYS.items()
+                   if name in person and np.any(person[name] != 0)},
             }
             for person in people
         ],
@@ -203,7 +218,9 @@ def write_openpose_dir(sequence: PoseSequence, directory, name: str) -> list[Pat
     """Write one ``<name>_<12-digit frame>_keypoints.json`` per frame (one person each).
 
     A frame whose body and hands are all missing is written with an empty ``people``
-    list, as OpenPose does. Values are written as float32 decimals, so reading the
+    list, as OpenPose does. The pose model's hand points (MediaPipe), when there are
+    any, go into two extra keys, ``pose_hand_left_keypoints_2d`` and
+    ``pose_hand_right_keypoints_2d`` (4 points each), which OpenPose readers ignore. Values are written as float32 decimals, so reading the
     folder back gives the same arrays exactly. Each file is written atomically.
     """
     directory = Path(directory)
@@ -214,6 +231,7 @@ def write_openpose_dir(sequence: PoseSequence, directory, name: str) -> list[Pat
             "body": sequence.body[frame],
             "hand_left": sequence.hand_left[frame],
             "hand_right": sequence.hand_right[frame],
+            **{name: getattr(sequence, name)[frame] for name in POSE_HAND_KEYS},
         }
         anything = any(np.any(person[key] != 0) for key in person)
         document = openpose_document([person] if anything else [])

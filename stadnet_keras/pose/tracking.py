@@ -4,12 +4,21 @@ OpenPose lists the people of each frame in no stable order, so "person 0" may be
 different person from one frame to the next. :func:`track_person` returns one person
 per frame:
 
-1. **Selection** (the first frame that has people, and after a lost track): the person
-   with the highest score ``size * max(0, 1 - d / d_max)``, where ``size`` is the
-   diagonal of the bounding box of the person's present upper-body joints (the 8
-   joints of ``UPPER_BODY``), ``d`` the distance of the person's anchor to the frame
-   centre and ``d_max`` the frame's half-diagonal: among people of equal size the most
-   central wins, among equally central ones the largest.
+1. **Selection** (the first frame that has people, and after a lost track), by the
+   ``person`` rule (:func:`choose_person`, shared with the person-locked MediaPipe
+   backend of :mod:`stadnet_keras.pose.backends`):
+
+   - ``"center"`` (default): the person with the highest score
+     ``size * max(0, 1 - d / d_max)``, where ``size`` is the diagonal of the bounding
+     box of the person's present upper-body joints (the 8 joints of ``UPPER_BODY``),
+     ``d`` the distance of the person's anchor to the frame centre and ``d_max`` the
+     frame's half-diagonal: among people of equal size the most central wins, among
+     equally central ones the largest;
+   - ``"largest"``: the largest ``size`` (ties: the most central);
+   - ``"left"`` / ``"right"``: the person whose anchor is leftmost / rightmost in the
+     image (image left, not the person's own left);
+   - an integer ``n``: the ``n``-th person from the image's left, 0-based (``-1`` the
+     rightmost); until a frame holds enough people, nobody is chosen.
 2. **Following**: in the next frames, the candidate whose anchor is nearest to the last
    anchor of the tracked person, if it is within ``max_jump`` pixels.
 3. **Lost track**: no candidate within ``max_jump`` -> selection again among that
@@ -38,16 +47,17 @@ from typing import Sequence
 import numpy as np
 
 from stadnet_keras.pose.keypoints import (
+    KEYPOINT_FIELDS,
     L_SHOULDER,
     NECK,
-    NUM_BODY_JOINTS,
-    NUM_HAND_JOINTS,
     R_SHOULDER,
     UPPER_BODY,
 )
 
-_PARTS = (("body", NUM_BODY_JOINTS), ("hand_left", NUM_HAND_JOINTS), ("hand_right", NUM_HAND_JOINTS))
+_PARTS = KEYPOINT_FIELDS  # body, both 21-point hands, the pose model's hand points
 _UPPER = np.array(UPPER_BODY, dtype=np.int64)
+#: The named person rules (an integer, the rank from the image's left, is the other kind).
+PERSON_RULES = ("center", "largest", "left", "right")
 
 
 def _empty_person() -> dict[str, np.ndarray]:
@@ -152,6 +162,80 @@ def selection_scores(body: np.ndarray, anchors: np.ndarray, valid: np.ndarray, w
     return np.where(valid, score, -np.inf)
 
 
+def check_person(person) -> str | int:
+    """Validate a person rule: one of :data:`PERSON_RULES` or an integer (``"2"`` counts as 2).
+
+    Example:
+    >>> check_person("LEFT"), check_person("1"), check_person(-1)
+    ('left', 1, -1)
+    """
+    if isinstance(person, (bool, np.bool_)):
+        raise ValueError(f"`person` must be one of {', '.join(PERSON_RULES)} or an integer. Received: person={person!r}")
+    if isinstance(person, (int, np.integer)):
+        return int(person)
+    text = str(person).strip().lower()
+    if text in PERSON_RULES:
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(
+            f"`person` must be one of {', '.join(PERSON_RULES)} or an integer (rank from the image's left, "
+            f"0-based). Received: person={person!r}"
+        ) from None
+
+
+def choose_person(
+    body: np.ndarray,
+    anchors: np.ndarray,
+    valid: np.ndarray,
+    width: float,
+    height: float,
+    person: str | int = "center",
+) -> int:
+    """Index of the person the rule picks among ``P`` candidates, or ``-1`` (see the module docstring).
+
+    Args:
+        body: ``(P, 25, 3)`` BODY_25 keypoints of the candidates.
+        anchors: ``(P, 2)`` their anchors (:func:`person_anchors`).
+        valid: ``(P,)`` bool, candidates that can be chosen (a present keypoint).
+        width: frame width in pixels.
+        height: frame height in pixels.
+        person: ``"center"``, ``"largest"``, ``"left"``, ``"right"`` or an integer.
+
+    Returns:
+        The chosen index; ``-1`` when no candidate is valid, or fewer than the integer
+        rule needs.
+
+    Example:
+    >>> import numpy as np
+    >>> body = np.zeros((2, 25, 3), np.float32)
+    >>> anchors, valid = np.array([[500.0, 100.0], [100.0, 100.0]]), np.array([True, True])
+    >>> choose_person(body, anchors, valid, 640, 480, "left"), choose_person(body, anchors, valid, 640, 480, 1)
+    (1, 0)
+    """
+    rule = check_person(person)
+    valid = np.asarray(valid, bool)
+    if not valid.any():
+        return -1
+    candidates = np.flatnonzero(valid)
+    if isinstance(rule, int):
+        by_x = candidates[np.argsort(anchors[candidates, 0], kind="stable")]
+        if not -len(by_x) <= rule < len(by_x):
+            return -1
+        return int(by_x[rule])
+    if rule == "left":
+        return int(candidates[np.argmin(anchors[candidates, 0])])
+    if rule == "right":
+        return int(candidates[np.argmax(anchors[candidates, 0])])
+    scores = selection_scores(body, anchors, valid, width, height)
+    if rule == "largest":
+        size = np.where(valid, upper_body_size(body), -np.inf)
+        # the centre score only breaks ties between equal sizes
+        return int(np.lexsort((scores, size))[-1])
+    return int(np.argmax(scores))
+
+
 def _frame_extent(frames) -> tuple[float, float]:
     """Largest x and y of any present keypoint (frame size estimate when unknown)."""
     width = height = 0.0
@@ -176,6 +260,7 @@ def track_person(
     width: float = 0,
     height: float = 0,
     max_jump: float | None = None,
+    person: str | int = "center",
 ) -> list[dict[str, np.ndarray]]:
     """One person per frame out of OpenPose frames that may hold several people.
 
@@ -189,6 +274,8 @@ def track_person(
         max_jump: largest anchor displacement, in pixels, from the tracked person's
             last anchor to a candidate in a later frame; ``None`` = one shoulder width
             of the tracked person (see the module docstring for the fallbacks).
+        person: the selection rule, ``"center"`` (default), ``"largest"``, ``"left"``,
+            ``"right"`` or an integer (rank from the image's left; see :func:`choose_person`).
 
     Returns:
         A list as long as ``frames`` of person dicts (float32 arrays); frames without
@@ -211,6 +298,7 @@ def track_person(
     frames = list(frames)
     if max_jump is not None and not (np.isfinite(max_jump) and max_jump > 0):
         raise ValueError(f"`max_jump` must be a positive number of pixels or None. Received: max_jump={max_jump!r}")
+    person = check_person(person)
     given_size = (float(width or 0), float(height or 0))
     frame_size: list[tuple[float, float]] = []
 
@@ -255,10 +343,13 @@ def track_person(
             if distance[nearest] <= limit:
                 pick = nearest
         if pick < 0:  # first frame with people, or lost track: select again
-            if int(valid.sum()) == 1:
-                pick = int(np.argmax(valid))
+            if int(valid.sum()) == 1 and not isinstance(person, int):
+                pick = int(np.argmax(valid))  # no frame size needed
             else:
-                pick = int(np.argmax(selection_scores(stacked["body"], anchors, valid, *size_of_frame())))
+                pick = choose_person(stacked["body"], anchors, valid, *size_of_frame(), person=person)
+            if pick < 0:  # fewer people than the integer rule needs
+                chosen.append(_empty_person())
+                continue
             last_shoulder_width = 0.0
             last_size = 0.0
         last_anchor = anchors[pick]
@@ -273,4 +364,13 @@ def track_person(
     return chosen
 
 
-__all__ = ["person_anchors", "selection_scores", "shoulder_widths", "track_person", "upper_body_size"]
+__all__ = [
+    "PERSON_RULES",
+    "check_person",
+    "choose_person",
+    "person_anchors",
+    "selection_scores",
+    "shoulder_widths",
+    "track_person",
+    "upper_body_size",
+]

@@ -156,7 +156,7 @@ class TestErrors:
 
     def test_blank_frame_gives_nobody(self, backend):
         person = backend.process_frame(np.zeros((120, 160, 3), np.uint8))
-        assert set(person) == {"body", "hand_left", "hand_right"}
+        assert set(person) == {"body", "hand_left", "hand_right", "pose_hand_left", "pose_hand_right"}
         assert person["body"].shape == (25, 3) and person["hand_left"].shape == (21, 3)
         assert not any(person[name].any() for name in person)
 
@@ -173,6 +173,11 @@ class TestErrors:
             get_backend("openpose")
         with pytest.raises(ValueError, match="visibility_threshold"):
             MediaPipeHolisticBackend(visibility_threshold=1.5)
+        for bad in ({"person": "middle"}, {"roi_scale": 0.5}, {"max_people": 0}, {"reacquire_after": -1}):
+            with pytest.raises(ValueError, match="Received"):
+                MediaPipeHolisticBackend(**bad)
+        with get_backend("mediapipe", person="2") as ranked:
+            assert ranked.get_config()["person"] == 2 and ranked.get_config()["roi_scale"] == 5.0
 
     def test_models_that_would_be_downloaded_are_refused(self):
         import mediapipe
@@ -223,3 +228,43 @@ def test_landmark_mapping_hand_worked():
     np.testing.assert_array_equal(converted[0], (100, 50, 1.0))
     assert not converted[3].any() and (converted[np.arange(21) != 3, 2] == 1.0).all()
     assert not mediapipe_hand_to_openpose(None, 200, 100).any()
+
+
+def test_pose_model_hand_points_hand_worked():
+    from stadnet_keras.pose.backends import mediapipe_pose_hands
+
+    landmarks = np.zeros((33, 3), np.float32)
+    landmarks[15] = (0.5, 0.5, 0.9)  # left wrist
+    landmarks[17] = (0.45, 0.4, 0.8)  # left pinky
+    landmarks[19] = (0.55, 0.4, 0.2)  # left index, below the threshold
+    landmarks[22] = (1.01, 0.3, 0.9)  # right thumb, outside the frame
+    landmarks[20] = (0.25, 0.5, 0.7)  # right index
+    hands = mediapipe_pose_hands(landmarks, width=200, height=100, visibility_threshold=0.3)
+    np.testing.assert_allclose(hands["pose_hand_left"], [(100, 50, 0.9), (90, 40, 0.8), (0, 0, 0), (0, 0, 0)], rtol=1e-6)
+    np.testing.assert_allclose(hands["pose_hand_right"], [(0, 0, 0), (0, 0, 0), (50, 50, 0.7), (0, 0, 0)], rtol=1e-6)
+    with pytest.raises(ValueError, match=r"\(33, 3\).*Received: shape \(25, 3\)"):
+        mediapipe_pose_hands(np.zeros((25, 3)), 10, 10)
+
+
+def test_region_helpers_hand_worked():
+    """Mapping region pixels back to the frame, the person's box, blanking the others."""
+    from stadnet_keras.pose.backends import _blank_others, _person_box, _shift_person
+
+    person = {"body": np.array([[10, 20, 0.9], [0, 0, 0], [95, 5, 0.5]], np.float32),
+              "hand_left": np.array([[30, 40, 1.0]], np.float32)}
+    moved = _shift_person(person, offset_x=-20, offset_y=10, width=100, height=60)
+    # (10, 20) -> (-10, 30): left of the frame, missing; (95, 5) -> (75, 15); missing stays missing
+    np.testing.assert_array_equal(moved["body"], [[0, 0, 0], [0, 0, 0], [75, 15, 0.5]])
+    np.testing.assert_array_equal(moved["hand_left"], [[10, 50, 1.0]])
+    assert person["body"][0, 0] == 10  # the input is not changed
+    # box of (10, 20), (95, 5), (30, 40): 85 x 35, grown by 0.15 * 85 + 2 = 14.75 px, clipped to 100 x 60
+    assert _person_box(person, 100, 60) == (0, 0, 100, 55)
+    assert _person_box({"body": np.zeros((3, 3), np.float32)}, 100, 60) is None
+    image = np.full((10, 10, 3), 200, np.uint8)  # a region whose top-left is frame pixel (5, 5)
+    _blank_others(image, others=[(5, 5, 11, 11), (13, 13, 40, 40)], own_box=(8, 8, 12, 12), offset_x=5, offset_y=5)
+    blanked = image[..., 0] == 0
+    expected = np.zeros((10, 10), bool)
+    expected[0:6, 0:6] = True  # the first box
+    expected[8:10, 8:10] = True  # the second box, cut at the region's edge
+    expected[3:7, 3:7] = False  # the own box is kept
+    np.testing.assert_array_equal(blanked, expected)

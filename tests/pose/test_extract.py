@@ -185,3 +185,17 @@ def test_missing_mediapipe_is_a_one_line_error(videos, tmp_path, capsys, monkeyp
     monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "mediapipe" else real_find_spec(name, *a))
     code, _, err = run_cli(capsys, videos, "--out", tmp_path / "out")
     assert code == 2 and "stadnet-keras[mediapipe]" in err and len(err.strip().splitlines()) == 1
+
+
+def test_person_option_reaches_the_backend(tmp_path, capsys):
+    root = tmp_path / "videos"
+    write_video(root / "a.avi", drawn_person(3), fps=10)
+    out = tmp_path / "out"
+    code, stdout, _ = run_cli(capsys, root, "--out", out, "--person", "left")
+    assert code == 0, stdout
+    assert json.loads((out / "a" / DONE_MARKER).read_text())["config"]["person"] == "left"
+    code, _, _ = run_cli(capsys, root, "--out", out, "--force", "--person", "none")
+    assert code == 0 and json.loads((out / "a" / DONE_MARKER).read_text())["config"]["person"] is None
+    with pytest.raises(SystemExit) as error:  # argparse: one line naming the option
+        run_cli(capsys, root, "--out", out, "--person", "middle")
+    assert error.value.code == 2 and "--person" in capsys.readouterr().err

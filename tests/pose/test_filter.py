@@ -332,16 +332,23 @@ def test_filter_pose_and_stream_filter_agree():
         random_sequence(rng, frames, 25), random_sequence(rng, frames, 21), random_sequence(rng, frames, 21),
         fps=25.0, width=640, height=480, source="synthetic",
     )
-    filtered = filter_pose(sequence, window=5, max_replacements=3)
-    assert (filtered.fps, filtered.width, filtered.height, len(filtered)) == (25.0, 640, 480, frames)
-    expected_left = filter_keypoints(sequence.hand_left, window=5, max_replacements=3)
-    np.testing.assert_array_equal(filtered.hand_left, expected_left)
-    stream = PoseStreamFilter(window=5, max_replacements=3)
-    outputs = [stream.push(body, left, right) for body, left, right in zip(sequence.body, sequence.hand_left, sequence.hand_right)]
-    outputs = [o for o in outputs if o is not None] + stream.flush()
-    assert len(outputs) == frames
-    for name, part in zip(("body", "hand_left", "hand_right"), range(3)):
-        np.testing.assert_array_equal(np.stack([o[part] for o in outputs]), getattr(filtered, name))
+    sequence = sequence.replace(pose_hand_left=random_sequence(rng, frames, 4), pose_hand_right=random_sequence(rng, frames, 4))
+    fields = ("body", "hand_left", "hand_right", "pose_hand_left", "pose_hand_right")
+    for follow in (True, False):
+        filtered = filter_pose(sequence, hands_follow_wrist=follow, window=5, max_replacements=3)
+        assert (filtered.fps, filtered.width, filtered.height, len(filtered)) == (25.0, 640, 480, frames)
+        # The body and the pose model's hand points follow the paper's rules whatever `follow` is.
+        np.testing.assert_array_equal(filtered.body, filter_keypoints(sequence.body, window=5, max_replacements=3))
+        np.testing.assert_array_equal(filtered.pose_hand_left,
+                                      filter_keypoints(sequence.pose_hand_left, window=5, max_replacements=3))
+        paper_left = filter_keypoints(sequence.hand_left, window=5, max_replacements=3)
+        assert np.array_equal(filtered.hand_left, paper_left) is (not follow)
+        stream = PoseStreamFilter(hands_follow_wrist=follow, window=5, max_replacements=3)
+        outputs = [stream.push(*frame) for frame in zip(*(getattr(sequence, name) for name in fields))]
+        outputs = [o for o in outputs if o is not None] + stream.flush()
+        assert len(outputs) == frames
+        for part, name in enumerate(fields):
+            np.testing.assert_array_equal(np.stack([o[part] for o in outputs]), getattr(filtered, name))
 
 
 # --------------------------------------------------------------------------- bad input
@@ -373,3 +380,100 @@ def test_long_sequence_crosses_offline_chunks():
     stream = SkeletonFilter(2, window=5, max_replacements=3)
     outputs = [o for o in (stream.push(frame) for frame in points) if o is not None] + stream.flush()
     np.testing.assert_array_equal(np.stack(outputs), offline)
+
+
+# --------------------------------------------------------------------------- hands follow the wrist
+def wrist_and_hand(frames, hand_missing=(), wrist_missing=(), offset=(5.0, -7.0)):
+    """Joint 0 a wrist moving 10 px right and 4 px down per frame, joint 1 a hand point rigidly attached."""
+    time = np.arange(frames, dtype=np.float32)
+    points = np.zeros((frames, 2, 3), np.float32)
+    points[:, 0] = np.stack([100 + 10 * time, 50 + 4 * time, np.full(frames, 0.9)], axis=1)
+    points[:, 1, :2] = points[:, 0, :2] + np.asarray(offset, np.float32)
+    points[:, 1, 2] = 0.8
+    points[list(hand_missing), 1] = 0.0
+    points[list(wrist_missing), 0] = 0.0
+    return points
+
+
+def test_held_hand_moves_with_the_wrist_hand_worked():
+    # Hand missing at raw frames 4 and 5: window K=3, after raw frame 4 enters the newest
+    # slot holds the copy of frame 3 moved by the wrist's motion 3 -> 4, i.e. (10, 4).
+    points = wrist_and_hand(8, hand_missing=(4, 5))
+    stream = SkeletonFilter(2, window=3, max_replacements=7, anchors=[-1, 0])
+    for frame in points[:5]:
+        stream.push(frame)
+    state = stream.state()
+    np.testing.assert_array_equal(state["values"][-1, 1], points[3, 1] + [10.0, 4.0, 0.0])
+    assert state["counter"][1] == 1 and state["counter"][0] == 0
+    # The paper's rule would hold the hand at frame 3's place.
+    paper = SkeletonFilter(2, window=3, max_replacements=7)
+    for frame in points[:5]:
+        paper.push(frame)
+    np.testing.assert_array_equal(paper.state()["values"][-1, 1], points[3, 1])
+
+
+@pytest.mark.parametrize("missing", [(4, 5), (3, 4, 5, 6, 7, 8, 9), (0, 1, 2), (10, 11)])
+def test_rigidly_attached_hand_is_unchanged_by_its_gaps(missing):
+    # A hand that moves rigidly with the wrist: held and back-filled points land where the
+    # hand really was, so the filtered hand equals the filtered complete track (gaps of
+    # at most r̄ frames; the last case runs into the end and is held through the flush).
+    complete = wrist_and_hand(12)
+    gappy = wrist_and_hand(12, hand_missing=missing)
+    kwargs = dict(window=7, max_replacements=7, anchors=[-1, 0])
+    np.testing.assert_allclose(filter_keypoints(gappy, **kwargs), filter_keypoints(complete, **kwargs), rtol=0, atol=1e-4)
+    # Without anchors (the paper's rules) the held hand lags behind the wrist.
+    assert not np.allclose(filter_keypoints(gappy, window=7, max_replacements=7), filter_keypoints(complete, window=7))
+
+
+def test_back_filled_hand_follows_the_wrist_backwards():
+    # Seen first at raw frame 3 (window 5): frames 0..2 of the window are back-filled with
+    # frame 3's hand moved by the wrist's displacement, i.e. the rigid hand's true places.
+    points = wrist_and_hand(6, hand_missing=(0, 1, 2))
+    stream = SkeletonFilter(2, window=5, max_replacements=7, anchors=[-1, 0])
+    for frame in points[:4]:
+        stream.push(frame)
+    state = stream.state()
+    # window after pushes: raw 0 (three times, edge replication), 1, 2, 3 -> slots hold raw 0, 0, 1, 2, 3
+    expected = points[[0, 0, 1, 2, 3], 0, :2] + np.asarray((5.0, -7.0), np.float32)
+    np.testing.assert_allclose(state["values"][:, 1, :2], expected, atol=1e-4)
+    assert state["present"][:, 1].all()
+
+
+def test_hand_is_dropped_when_the_wrist_motion_is_unknown():
+    # No wrist at all: a missing hand frame is not held (its output is missing), where the
+    # paper's rule copies it.
+    points = wrist_and_hand(9, hand_missing=(4,), wrist_missing=range(9))
+    followed = filter_keypoints(points, window=3, max_replacements=7, anchors=[-1, 0])
+    paper = filter_keypoints(points, window=3, max_replacements=7)
+    np.testing.assert_array_equal(followed[4, 1], 0.0)
+    assert paper[4, 1, 2] > 0
+    np.testing.assert_array_equal(followed[[0, 1, 2, 6, 7, 8]], paper[[0, 1, 2, 6, 7, 8]])
+    # A back-fill with no wrist leaves the earlier slots missing too (a wrist back-filled
+    # in the same step has not moved, so the hand is then back-filled in place).
+    stream = SkeletonFilter(2, window=3, anchors=[-1, 0])
+    points = wrist_and_hand(3, hand_missing=(0,), wrist_missing=range(3))
+    for frame in points[:2]:
+        stream.push(frame)
+    assert stream.state()["present"][:, 1].tolist() == [False, False, True]
+
+
+@pytest.mark.parametrize("window,max_replacements", [(3, 1), (5, 2), (7, 7), (7, 0)])
+def test_streaming_equals_offline_with_anchors(window, max_replacements):
+    rng = np.random.default_rng(window + 10 * max_replacements)
+    anchors = np.array([-1, -1, 0, 0, 1, -1], np.int64)
+    for frames in (1, 5, 33):
+        points = random_sequence(rng, frames, joints=6)
+        kwargs = dict(window=window, max_replacements=max_replacements, anchors=anchors)
+        offline = filter_keypoints(points, **kwargs)
+        stream = SkeletonFilter(6, **kwargs)
+        outputs = [o for o in (stream.push(frame) for frame in points) if o is not None] + stream.flush()
+        np.testing.assert_array_equal(np.stack(outputs), offline)
+        # Anchors change only the followers: the anchors and the free joint are the paper's.
+        np.testing.assert_array_equal(offline[:, [0, 1, 5]],
+                                      filter_keypoints(points, window=window, max_replacements=max_replacements)[:, [0, 1, 5]])
+
+
+@pytest.mark.parametrize("anchors", [[0, 1], [-1, 5], [-2, 0], [1, 0], [-1, 0, 0], [0.0, -1.0]])
+def test_bad_anchors_raise(anchors):
+    with pytest.raises(ValueError, match="anchors.*Received"):
+        filter_keypoints(np.zeros((3, 2, 3), np.float32), anchors=anchors)

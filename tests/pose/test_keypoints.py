@@ -142,6 +142,27 @@ class TestPoseSequence:
         with pytest.raises(ValueError, match="height"):
             random_sequence(frames=2).to_reference_frame()
 
+    def test_pose_model_hand_points_travel_with_every_operation(self):
+        rng = np.random.default_rng(4)
+        points = rng.uniform(1, 300, (5, 4, 3)).astype(np.float32)
+        points[..., 2] = [[0.9, 0.2, 0.6, 0.0]] * 5
+        sequence = random_sequence(frames=5, width=320, height=240).replace(pose_hand_left=points)
+        assert sequence.pose_hand_right.shape == (5, 4, 3) and not sequence.pose_hand_right.any()
+        np.testing.assert_array_equal(sequence[1:3].pose_hand_left, points[1:3])
+        np.testing.assert_array_equal(sequence[-1].pose_hand_left[0], points[4])
+        np.testing.assert_array_equal(PoseSequence.concatenate([sequence, sequence[:2]]).pose_hand_left[5:], points[:2])
+        np.testing.assert_allclose(sequence.to_reference_frame(1080).pose_hand_left[..., :2], points[..., :2] * 4.5, rtol=1e-6)
+        np.testing.assert_allclose(sequence.with_threshold(0.5).pose_hand_left[:, :, 2], [[0.9, 0.0, 0.6, 0.0]] * 5, rtol=1e-6)
+        assert sequence.present()["pose_hand_left"].tolist() == [[True, True, True, False]] * 5
+        copied = sequence.copy()
+        copied.pose_hand_left[0, 0, 0] = -1.0
+        assert sequence.pose_hand_left[0, 0, 0] == points[0, 0, 0]
+        assert set(sequence.keypoints()) == {name for name, _ in keypoints.KEYPOINT_FIELDS}
+        with pytest.raises(ValueError, match=r"`pose_hand_right` must have shape \(T, 4, 3\).*Received"):
+            PoseSequence(np.zeros((2, 25, 3)), pose_hand_right=np.zeros((2, 21, 3)))
+        with pytest.raises(ValueError, match=r"`pose_hand_left` must have as many frames as `body` \(2\)"):
+            PoseSequence(np.zeros((2, 25, 3)), pose_hand_left=np.zeros((3, 4, 3)))
+
 
 # --------------------------------------------------------------------------- real files
 class TestRealOpenPose:
@@ -275,6 +296,20 @@ class TestFormats:
         for name in ("body", "hand_left", "hand_right"):
             assert np.array_equal(getattr(again, name), getattr(sequence, name)), name
         assert not list((tmp_path / "out").glob("*.tmp"))  # atomic writes leave no temporaries
+
+    def test_pose_model_hand_points_round_trip(self, tmp_path):
+        sequence = random_sequence(frames=4, seed=5, fps=10, width=320, height=240)
+        points = np.random.default_rng(6).uniform(1, 300, (4, 4, 3)).astype(np.float32)
+        points[2] = 0.0  # a frame without them: no extra key
+        sequence = sequence.replace(pose_hand_right=points)
+        paths = write_openpose_dir(sequence, tmp_path, "clip")
+        people = [json.loads(path.read_text())["people"][0] for path in paths]
+        assert "pose_hand_right_keypoints_2d" in people[0] and "pose_hand_right_keypoints_2d" not in people[2]
+        assert "pose_hand_left_keypoints_2d" not in people[0]  # all missing: not written
+        again = read_openpose_dir(tmp_path, fps=10, width=320, height=240)
+        np.testing.assert_array_equal(again.pose_hand_right, points)
+        assert not again.pose_hand_left.any()
+        np.testing.assert_array_equal(again.body, sequence.body)
 
 
 # --------------------------------------------------------------------------- bad input

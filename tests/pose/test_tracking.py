@@ -13,7 +13,7 @@ import pytest
 from stadnet_keras.pose.keypoints import L_SHOULDER, NECK, R_SHOULDER, UPPER_BODY
 from stadnet_keras.io import atomic_write_text
 from stadnet_keras.pose.openpose import openpose_document, read_openpose_dir, read_openpose_people
-from stadnet_keras.pose.tracking import person_anchors, track_person
+from stadnet_keras.pose.tracking import check_person, choose_person, person_anchors, track_person
 
 CANVAS = (1280, 720)
 PARTS = ("body", "hand_left", "hand_right")
@@ -235,6 +235,53 @@ class TestSelection:
         chosen = track_person([[nobody, side], [nobody]], *CANVAS)
         assert_same_person(chosen[0], side)
         assert not chosen[1]["body"].any()
+
+
+class TestPersonRules:
+    """``person=``: the choice the OpenPose path and the person-locked MediaPipe backend share."""
+
+    @pytest.fixture
+    def scene(self, dgs):
+        base = dgs["gebaerden"][0]
+
+        def place(scale, neck_x, t=0):
+            person = dgs["gebaerden"][t]
+            return moved(person, scale, np.asarray((neck_x, 360.0), np.float32) - scale * base["body"][NECK, :2])
+
+        # small at the left, medium just right of the centre, large near the right edge
+        return [[place(0.3, 250, t), place(0.5, 700, t), place(0.8, 1050, t)] for t in range(3)]
+
+    @pytest.mark.parametrize("rule,expected", [("center", 1), ("largest", 2), ("left", 0), ("right", 2),
+                                               (0, 0), (1, 1), (2, 2), (-1, 2), ("1", 1)])
+    def test_rule_picks_and_the_choice_is_followed(self, scene, rule, expected):
+        shuffled = [scene[0], scene[1][::-1], [scene[2][1], scene[2][2], scene[2][0]]]
+        chosen = track_person(shuffled, *CANVAS, person=rule)
+        for t in range(3):
+            assert_same_person(chosen[t], scene[t][expected])
+
+    def test_centre_score_against_an_independent_computation(self, scene):
+        bodies = np.stack([person["body"] for person in scene[0]])
+        anchors, valid = person_anchors(bodies)
+        centre, half_diagonal = np.array(CANVAS) / 2, np.hypot(*CANVAS) / 2
+        scores = [upper_bbox_diagonal(body) * max(0.0, 1 - np.linalg.norm(body[NECK, :2] - centre) / half_diagonal)
+                  for body in bodies]
+        assert choose_person(bodies, anchors, valid, *CANVAS, person="center") == int(np.argmax(scores))
+        sizes = [upper_bbox_diagonal(body) for body in bodies]
+        assert choose_person(bodies, anchors, valid, *CANVAS, person="largest") == int(np.argmax(sizes))
+
+    def test_integer_rule_waits_for_enough_people(self, scene):
+        frames = [scene[0][:1], scene[1][:2], scene[2]]
+        chosen = track_person(frames, *CANVAS, person=2)
+        assert not chosen[0]["body"].any() and not chosen[1]["body"].any()
+        assert_same_person(chosen[2], scene[2][2])
+        bodies = np.stack([person["body"] for person in scene[0]])
+        assert choose_person(bodies, *person_anchors(bodies), *CANVAS, person=3) == -1
+        assert choose_person(bodies, *person_anchors(bodies), *CANVAS, person=-4) == -1
+
+    @pytest.mark.parametrize("bad", ["middle", "", 1.5, True, None])
+    def test_bad_rules_raise(self, bad):
+        with pytest.raises(ValueError, match="`person` must be one of center, largest, left, right or an integer.*Received"):
+            check_person(bad)
 
 
 class TestAnchorsAndErrors:
