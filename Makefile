@@ -6,7 +6,7 @@ STAMP := $(VENV)/.installed
 export TF_CPP_MIN_LOG_LEVEL ?= 2
 
 comma := ,
-EXTRAS := mediapipe,dev,notebooks
+EXTRAS := mediapipe,dev,notebooks,export,formats
 LOCK := requirements.lock
 
 .PHONY: install lock test test-latest demo train-chalearn train-praxis notebooks bench lint clean
@@ -38,8 +38,12 @@ train-chalearn: $(STAMP)
 train-praxis: $(STAMP)
 	$(VENV)/bin/stadnet paper praxis --data "$(DATA)" --out "$(RUN)/praxis"
 
+# The executed notebooks (with their outputs) are written to $(NOTEBOOK_OUT), which git ignores.
+NOTEBOOK_OUT ?= notebooks/executed
 notebooks: $(STAMP)
-	$(PY) -m pytest -q tests/test_notebooks.py
+	STADNET_NOTEBOOK_OUT="$(abspath $(NOTEBOOK_OUT))" $(PY) -m pytest -q tests/test_notebooks.py
+	@echo "executed notebooks, with their outputs (open them in Jupyter):"
+	@ls -1 "$(NOTEBOOK_OUT)"/*.ipynb
 
 BENCH_ARGS ?=
 bench: $(STAMP)
@@ -53,7 +57,8 @@ lock:
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q "uv>=0.5,<1"
 	$(VENV)/bin/uv pip compile setup.cfg $(foreach extra,$(subst $(comma), ,$(EXTRAS)),--extra $(extra)) \
-		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --annotation-style line -o $(LOCK)
+		--python-version 3.11 --python-platform x86_64-unknown-linux-gnu --no-header --annotation-style line \
+		-c tools/lock-constraints.txt -o $(LOCK)
 
 # Drift found early: the suite in fresh venvs with the newest versions the ranges allow,
 # then with the upper bounds lifted.  Not part of CI; logs in .venv-latest*/pytest.log.
@@ -61,4 +66,4 @@ test-latest:
 	bash tools/test_latest.sh
 
 clean:
-	rm -rf build dist *.egg-info demo_output .pytest_cache stadnet_keras/_weights
+	rm -rf build dist *.egg-info demo_output .pytest_cache stadnet_keras/_weights notebooks/executed

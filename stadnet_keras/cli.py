@@ -5,6 +5,11 @@ functions: ``configure_parser(parser)`` adds its arguments and ``run(args) -> in
 the work by calling the library (imported inside ``run``, so ``stadnet <cmd> --help``
 never imports TensorFlow). The table below names them; a module is imported only when its
 command runs, so ``stadnet --help`` and the NumPy-only commands stay fast.
+
+Logs are quiet by default: TensorFlow's, absl's and MediaPipe's own messages are hidden
+(:mod:`stadnet_keras.commands.logs`); ``--verbose`` shows their warnings and errors,
+``--debug`` everything plus full Python tracebacks. Both go before or after the command
+name (``stadnet --verbose train ...`` or ``stadnet train ... --verbose``).
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ COMMANDS = {
     "bench": ("stadnet_keras.commands.bench", "run the benchmark suite and write benchmarks/results.md"),
     "demo": ("stadnet_keras.commands.demo", "the whole pipeline end to end on a small synthetic set (make demo)"),
     "paper": ("stadnet_keras.commands.paper", "the paper's pipeline on IsoGD or Praxis (make train-chalearn / train-praxis)"),
+    "export": ("stadnet_keras.commands.export", "a trained run as SavedModel, LiteRT/TFLite or ONNX, with a model card"),
 }
 
 
@@ -40,10 +46,32 @@ def build_parser() -> argparse.ArgumentParser:
         description="StaDNet: static and dynamic gesture recognition from RGB video (Keras 3).",
     )
     parser.add_argument("--version", action="version", version=f"stadnet-keras {__version__}")
+    add_log_options(parser)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_module, help_text) in COMMANDS.items():
         subparsers.add_parser(name, help=help_text, add_help=False)
     return parser
+
+
+def add_log_options(parser: argparse.ArgumentParser) -> None:
+    """``--verbose`` and ``--debug`` (those a command already defines keep its meaning)."""
+    taken = set(parser._option_string_actions)
+    group = parser.add_argument_group("logs (quiet by default: TensorFlow, absl and MediaPipe messages hidden)")
+    if "--verbose" not in taken:
+        group.add_argument("--verbose", action="store_true", default=argparse.SUPPRESS,
+                           help="also show the warnings and errors of TensorFlow, absl and MediaPipe")
+    if "--debug" not in taken:
+        group.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                           help="show every library log line and full Python tracebacks")
+
+
+def log_level(*namespaces) -> str | None:
+    """``"debug"``, ``"verbose"`` or None (the enclosing level, else quiet) from parsed arguments."""
+    if any(getattr(namespace, "debug", False) for namespace in namespaces):
+        return "debug"
+    if any(getattr(namespace, "verbose", False) is True for namespace in namespaces):
+        return "verbose"
+    return None
 
 
 def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
@@ -57,14 +85,20 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     module = importlib.import_module(module_name)
     parser = argparse.ArgumentParser(prog=f"stadnet {name}", description=help_text)
     module.configure_parser(parser)
+    add_log_options(parser)
     return parser, module
 
 
 def main(argv=None) -> int:
+    from stadnet_keras.commands.logs import quiet_logs
+
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
+    leading = []
+    while argv and argv[0] in ("--verbose", "--debug"):
+        leading.append(argv.pop(0))
     if not argv or argv[0] not in COMMANDS:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(leading + argv)
         parser.print_help()
         return 0 if args.command is None and argv[:1] in ([], ["-h"], ["--help"]) else 2
     name = argv[0]
@@ -74,14 +108,20 @@ def main(argv=None) -> int:
         print(f"stadnet {name}: this command is not available ({error}).", file=sys.stderr)
         return 2
     args = sub.parse_args(argv[1:])
-    try:
-        return int(module.run(args) or 0)
-    except (ValueError, FileNotFoundError) as error:
-        print(f"stadnet {name}: error: {error}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"stadnet {name}: interrupted; rerun the same command to resume.", file=sys.stderr)
-        return 130
+    level = log_level(parser.parse_args(leading), args)
+    with quiet_logs(level) as active:
+        try:
+            return int(module.run(args) or 0)
+        except (ValueError, FileNotFoundError) as error:
+            if active == "debug":
+                import traceback
+
+                traceback.print_exc()
+            print(f"stadnet {name}: error: {error}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt:
+            print(f"stadnet {name}: interrupted; rerun the same command to resume.", file=sys.stderr)
+            return 130
 
 
 if __name__ == "__main__":

@@ -63,6 +63,46 @@ def atomic_path(path) -> Iterator[Path]:
             temporary.unlink()
 
 
+@contextlib.contextmanager
+def atomic_directory(path) -> Iterator[Path]:
+    """A fresh temporary folder beside ``path``; on success it replaces ``path`` (a folder), else it is removed.
+
+    For outputs that are folders (a TensorFlow SavedModel): a reader sees the old folder or
+    the complete new one. The swap is two renames (the old folder aside, the new one in),
+    so a crash between them leaves ``path`` missing but the old folder beside it, hidden.
+
+    Args:
+        path: destination folder; parent folders are created.
+
+    Yields:
+        The temporary :class:`~pathlib.Path` (an empty folder).
+
+    Example:
+    >>> with atomic_directory("out/head.savedmodel") as folder:   # doctest: +SKIP
+    ...     model.export(folder)
+    """
+    import shutil
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    try:
+        yield temporary
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o777 & ~umask)
+        if path.exists():
+            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".old"))
+            os.replace(path, old / path.name)
+            os.replace(temporary, path)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(temporary, path)
+    finally:
+        if temporary.exists():
+            shutil.rmtree(temporary, ignore_errors=True)
+
+
 def atomic_write_bytes(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically; returns ``path``."""
     with atomic_path(path) as temporary:

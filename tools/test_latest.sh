@@ -6,7 +6,7 @@
 set -uo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
-EXTRAS=mediapipe,dev,notebooks
+EXTRAS=mediapipe,dev,notebooks,export,formats
 status=0
 run_suite() {  # run_suite VENV "pip arguments" ["more pip arguments"]
     local venv=$1; shift
@@ -32,7 +32,7 @@ import configparser, re, sys
 config = configparser.ConfigParser()
 config.read("setup.cfg")
 lines = config["options"]["install_requires"].splitlines()
-for extra in "mediapipe dev notebooks".split():
+for extra in "mediapipe dev notebooks export formats".split():
     lines += config["options.extras_require"][extra].splitlines()
 out = []
 for line in lines:
