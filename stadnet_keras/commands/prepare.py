@@ -14,11 +14,36 @@ from __future__ import annotations
 
 import argparse
 
-from stadnet_keras.commands.options import add_config_options, given_or, load_command_config
+from stadnet_keras.commands.options import add_config_options, add_person_option, given_or, load_command_config
+
+
+def _workers(value: str):
+    """``--workers``: a count >= 1 or ``auto``."""
+    if value.strip().lower() == "auto":
+        return "auto"
+    try:
+        count = int(value)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise argparse.ArgumentTypeError(f"expected a number >= 1 or 'auto'. Received: {value!r}")
+    return count
+
+
+def _holdout(value: str):
+    """``--holdout VALID,TEST``."""
+    from stadnet_keras.data.records import parse_holdout
+
+    try:
+        return parse_holdout(value)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``stadnet prepare``."""
+    from stadnet_keras.data.records import DEFAULT_HOLDOUT, SPLIT_METHODS
+
     source = parser.add_argument_group("data source (one of)")
     source.add_argument("--isogd", metavar="ROOT", help="IsoGD root holding train/ valid/ test/ and the *_list.txt files")
     source.add_argument("--lists", help="IsoGD list files (comma-separated, relative to ROOT; default: the three standard ones)")
@@ -28,6 +53,17 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pose-root", help="OpenPose JSON root: <pose-root>/<video path without suffix>/*_keypoints.json (default: MediaPipe)")
     parser.add_argument("--static-labels", help="root of per-frame static labels <root>/<video without suffix>.csv")
     parser.add_argument("--split", default="official", help="'official' (as listed) or 'paper' (random re-split, seed 7)")
+    own = parser.add_argument_group("splits of --folder / --manifest when the source gives none (no split folders, "
+                                    "no split column)")
+    own.add_argument("--split-by", choices=SPLIT_METHODS, default="auto",
+                     help="subject: whole subjects held out; clip: a seeded fraction of each class; none: all train; "
+                          "default auto: subject when every clip has one, else clip")
+    own.add_argument("--holdout", type=_holdout, default=DEFAULT_HOLDOUT, metavar="VALID,TEST",
+                     help="fractions of the clips (or subjects) held out for valid and test (default 0.2,0.2)")
+    own.add_argument("--split-seed", type=int, default=7, help="seed of the split draw (default 7)")
+    own.add_argument("--subject-pattern", default=None, metavar="REGEX",
+                     help="subject from the clip's file name, e.g. '^(s\\d+)_' (default: ROOT/<label>/<subject>/ "
+                          "folders, a manifest's subject column)")
     parser.add_argument("--only-splits", help="prepare only these splits (comma-separated)")
     parser.add_argument("--classes", help="known classes in label order: 'a,b,c' or @file (IsoGD: labels 1..249); others fail with unknown_label")
     parser.add_argument("--top-classes", type=int, help="keep only the K classes with most training videos (e.g. 47)")
@@ -36,13 +72,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sequence-length", type=int, default=None, help="frames per sequence T (default: prepare.sequence_length, 40)")
     parser.add_argument("--min-frames", type=int, default=None, help="shorter videos fail (default: prepare.min_frames, 5)")
     parser.add_argument("--depth-weights", help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
-    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: prepare.workers, 1)")
+    parser.add_argument("--workers", type=_workers, default=None, help="worker processes, or 'auto' (from the cores and free memory; default: prepare.workers, 1)")
     parser.add_argument("--shard", help="'i/n': prepare the i-th of n slices (1-based); join with `stadnet merge`")
     parser.add_argument("--failures", help="failures CSV (default: <out>.failures.csv)")
     parser.add_argument("--allow-failures", action="store_true", help="exit 0 even when some videos failed")
     parser.add_argument("--restart", action="store_true", help="discard finished videos of an earlier run")
-    parser.add_argument("--clean-parts", action="store_true", help="delete OUT.parts/ after a run without failures")
+    parser.add_argument("--keep-parts", action="store_true", help="keep OUT.parts/ (one file per video) after the videos are in OUT")
+    parser.add_argument("--clean-parts", action="store_true", help=argparse.SUPPRESS)  # the default now; kept for old scripts
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_person_option(parser)
     add_config_options(parser)
 
 
@@ -64,12 +102,16 @@ def run(args) -> int:
         sequence_length=given_or(args.sequence_length, settings.sequence_length),
         min_frames=given_or(args.min_frames, settings.min_frames), pose_root=args.pose_root,
         static_labels=args.static_labels, depth_weights=given_or(args.depth_weights, config.depth.weights),
+        person=args.person,
     )
     splits = ", ".join(f"{name} {count}" for name, count in split_summary(records).items())
     print(f"prepare: {len(records)} videos ({splits}), {len(class_names)} classes, {prepare_config.size}-px crops, "
           f"{prepare_config.sequence_length} frames")
+    if description.get("splits"):
+        print(f"prepare: splits {description['splits']}" + (f"; written to {description['manifest']}"
+                                                            if description.get("manifest") else ""))
     result = prepare_dataset(records, args.out, class_names, prepare_config, workers=given_or(args.workers, settings.workers),
                              shard=args.shard, restart=args.restart, failures_path=args.failures,
-                             description=description, progress=not args.no_progress, clean_parts=args.clean_parts)
+                             description=description, progress=not args.no_progress, keep_parts=args.keep_parts)
     print(result.summary())
     return 1 if result.failed and not args.allow_failures else 0

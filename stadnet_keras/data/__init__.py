@@ -9,6 +9,8 @@ Modules:
 - :mod:`~stadnet_keras.data.sequences`: symmetric pad / trim to 40 frames;
 - :mod:`~stadnet_keras.data.hdf5`: features / embeddings files (writers, readers);
 - :mod:`~stadnet_keras.data.prepare`, :mod:`~stadnet_keras.data.merge`: ``stadnet prepare`` / ``merge``;
+- :mod:`~stadnet_keras.data.store`: where ``prepare`` puts finished videos (parts, the store, ``OUT``);
+- :mod:`~stadnet_keras.data.chunks`: copying samples between HDF5 files as stored chunks;
 - :mod:`~stadnet_keras.data.readers`: ``tf.data`` readers (the only module importing TensorFlow).
 
 Names are imported lazily, so ``import stadnet_keras.data`` stays light.

@@ -4,7 +4,8 @@ Shards written by ``stadnet prepare --shard i/n`` carry a ``shard = "i/n"`` attr
 :func:`merge_files` checks that the inputs are all ``n`` shards exactly once (or, for
 files without a ``shard`` attribute, takes them in the order given), that they agree on
 kind, schema, ``T``, ``S``, ``layout``, class names and configuration, then copies their
-samples in shard order into a new file (atomically) and recomputes ``pose_mean`` /
+samples in shard order into a new file (atomically), as stored chunks where the layouts
+agree (:mod:`stadnet_keras.data.chunks`: nothing decoded), and recomputes ``pose_mean`` /
 ``pose_std`` over the merged ``train`` split — so the result equals an unsharded run.
 Failure lists next to the shards (``<shard>.failures.csv``) are concatenated into
 ``<out>.failures.csv``.
@@ -20,6 +21,7 @@ from typing import Sequence
 
 import numpy as np
 
+from stadnet_keras.data.chunks import copy_rows
 from stadnet_keras.data.hdf5 import SampleFileWriter, decode_attributes
 
 _SAME = ("kind", "format_version", "T", "S", "layout", "config", "class_names", "static_class_names")
@@ -33,8 +35,22 @@ def _schema(handle) -> dict:
     return schema
 
 
-def merge_files(inputs: Sequence, out, compression="lzf") -> Path:
-    """Merge shard files into ``out`` (see the module docstring); returns ``out``."""
+def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
+    """Merge shard files into ``out`` (see the module docstring); returns ``out``.
+
+    Args:
+        inputs: the shard files (any order when they carry ``shard`` attributes).
+        out: the merged file (written atomically).
+        compression: of the large arrays: ``"inputs"`` (default: as the first input's
+            largest per-sample array, so samples are copied as their stored chunks),
+            ``"lzf"``, ``"gzip"`` or ``None``.
+
+    Returns:
+        ``out``.
+
+    Example:
+    >>> merge_files(["features.shard-1-of-2.h5", "features.shard-2-of-2.h5"], "features.h5")  # doctest: +SKIP
+    """
     import h5py
 
     from stadnet_keras.data.prepare import default_failures_path, read_failures, write_failures
@@ -79,18 +95,18 @@ def merge_files(inputs: Sequence, out, compression="lzf") -> Path:
         fps_values = np.concatenate([handles[i]["fps"][...] for i in order]) if "fps" in schema else np.zeros(0)
         if fps_values.size:
             attrs["fps"] = float(np.median(fps_values.astype(np.float64)))
+        if compression == "inputs":  # as the first input's largest per-sample array (the others follow its rule)
+            largest = max((name for name in schema if schema[name][1] != "str"),
+                          key=lambda name: int(np.prod(schema[name][0], dtype=np.int64)) * np.dtype(schema[name][1]).itemsize)
+            compression = handles[first][largest].compression
         writer = SampleFileWriter(out, schema, total, attrs=attrs, compression=compression)
         try:
             position = 0
             for i in order:
-                handle = handles[i]
-                for index in range(handle["label"].shape[0]):
-                    sample = {}
-                    for name in schema:
-                        value = handle[name][index]
-                        sample[name] = value.decode("utf-8") if isinstance(value, bytes) else value
-                    writer.write(position, **sample)
-                    position += 1
+                count = handles[i]["label"].shape[0]
+                copy_rows(handles[i], writer.file, np.arange(count), np.arange(position, position + count), names=schema)
+                writer.written[position : position + count] = True
+                position += count
         except BaseException:
             writer.abort()
             raise

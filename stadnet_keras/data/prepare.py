@@ -15,15 +15,24 @@ Per video (paper §6, DESIGN §3-§4):
    suffix>.csv`` with ``frame,left,right``, as ``stadnet synth`` writes);
 5. symmetric pad / trim to ``T = 40`` frames (:mod:`stadnet_keras.data.sequences`),
    the original length kept;
-6. after every video: the features HDF5 (:mod:`stadnet_keras.data.hdf5`) in record
-   order, with ``pose_mean`` / ``pose_std`` of the ``train`` split's valid frames.
+6. the features HDF5 (:mod:`stadnet_keras.data.hdf5`), filled as videos finish, in
+   record order, with ``pose_mean`` / ``pose_std`` of the ``train`` split's valid frames.
 
-Work directory ``OUT.parts/``: ``config.json`` (the settings that change features) and
-one ``<video id>.npz`` per finished video, each written to a temporary name and renamed.
-A rerun with the same settings skips finished videos (``skipped``), retries failed
-ones, and assembles the final file again (through a temporary file and a rename), so an
-interrupted run followed by a rerun gives the same file as an uninterrupted run. A work
-directory made with other settings is refused (``--restart`` discards it).
+Where finished videos go (:mod:`stadnet_keras.data.store`): the process that computed
+a video writes it as a part ``OUT.parts/<video id>.h5`` (a one-sample features file,
+compressed by that process); the main process, the run's single writer, copies it chunk
+by chunk into the store ``OUT.partial`` (one row per video, in record order) as soon as
+it is finished, flushes, and deletes the part (``keep_parts`` keeps them). When the last
+video is done the store is renamed to ``OUT`` (seconds: the pose statistics are summed as
+rows arrive); when videos failed, the written rows are copied into ``OUT`` without them.
+``OUT.parts/`` (``config.json``: the settings that change features) is removed at the
+end, so the data is on disk once; the summary states the peak disk use.
+
+Resumable: a rerun with the same settings skips the videos already in the store, in a
+part, or in an ``OUT`` made with the same settings (its rows are copied, not
+recomputed), retries failed ones, and gives the same file as an uninterrupted run, also
+after ``kill -9``. Settings that change features are refused while the work folder, the
+store or ``OUT`` hold videos prepared otherwise (``--restart`` discards them).
 
 Failures never stop the batch: each is a row ``video,label,split,reason,message`` in
 ``failures.csv`` (default ``<OUT without .h5>.failures.csv``), reasons
@@ -33,10 +42,15 @@ classes), ``static_labels``, ``error``. The run ends with a summary line
 ``done / skipped / failed`` and exits 1 when anything failed, unless
 ``--allow-failures``.
 
-Parallel: ``--workers N`` runs videos in N spawned processes, each with its own pose
-backend and depth estimators. Sharded: ``--shard i/n`` (1-based) takes the i-th of n
-contiguous slices of the record list and writes ``OUT`` with ``.shard-i-of-n`` before
-the suffix; ``stadnet merge`` joins the shards into a file equal to an unsharded run.
+Parallel: ``--workers N`` runs videos in N spawned processes (``auto``: from the cores,
+the measured CPU of one worker and the free memory, :func:`resolve_workers`). Each
+worker loads its pose backend and depth estimators once, processes many videos (the longest
+first, so no long video is left for the end), and limits its TensorFlow, OpenMP
+and OpenCV thread pools to ``cores // N`` threads (:func:`limit_threads`): N workers
+never start N pools of ``cores`` threads. Sharded: ``--shard i/n`` (1-based) takes the
+i-th of n contiguous slices of the record list and writes ``OUT`` with
+``.shard-i-of-n`` before the suffix; ``stadnet merge`` joins the shards (chunk copies)
+into a file equal to an unsharded run.
 
 Example:
     ``stadnet prepare --isogd /data/IsoGD --pose-root /data/IsoGD_openpose --split paper
@@ -51,6 +65,7 @@ import io
 import json
 import os
 import shutil
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -59,13 +74,12 @@ from typing import Callable, Sequence
 import numpy as np
 
 from stadnet_keras.data.records import VideoRecord, check_unique, top_classes
-from stadnet_keras.io import atomic_path, atomic_write_text
+from stadnet_keras.io import atomic_write_text
 
 FAILURE_REASONS = (
     "video_missing", "video_unreadable", "too_short", "pose_missing", "pose_invalid", "pose_too_short",
     "unknown_label", "static_labels", "error",
 )
-PART_FIELDS = ("pose", "left", "right", "hand_present", "static_left", "static_right")
 
 
 class VideoFailure(Exception):
@@ -128,9 +142,33 @@ class PrepareConfig:
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
 
+def _size(count: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB"):
+        if abs(count) < 1000 or unit == "TB":
+            return f"{count:.0f} {unit}" if unit == "B" else f"{count:.1f} {unit}"
+        count /= 1000.0
+    return f"{count:.1f} TB"
+
+
 @dataclasses.dataclass
 class PrepareResult:
-    """Outcome of :func:`prepare_dataset`."""
+    """Outcome of :func:`prepare_dataset`.
+
+    Attributes:
+        out: the features file.
+        done: videos prepared by this run.
+        skipped: videos already finished (store, part or an earlier ``OUT``).
+        failures: one dict per failed video (``video``, ``label``, ``split``, ``reason``, ``message``).
+        samples: samples in ``out``.
+        seconds: wall time of the run.
+        failures_path: the failures CSV, ``None`` without failures.
+        workers: worker processes used (1: this process).
+        threads: TensorFlow / OpenCV threads per worker process (``None``: not limited, one process).
+        tail_seconds: from the last video finished to ``out`` published.
+        peak_disk_bytes: most bytes the run's files (store, parts, ``out``, a compacted
+            copy) held at once, sampled after every video and while publishing.
+        file_bytes: size of ``out``.
+    """
 
     out: Path
     done: int
@@ -139,6 +177,11 @@ class PrepareResult:
     samples: int
     seconds: float
     failures_path: Path | None
+    workers: int = 1
+    threads: int | None = None
+    tail_seconds: float = 0.0
+    peak_disk_bytes: int = 0
+    file_bytes: int = 0
 
     @property
     def failed(self) -> int:
@@ -147,9 +190,12 @@ class PrepareResult:
     def summary(self) -> str:
         reasons = Counter(failure["reason"] for failure in self.failures)
         detail = f" ({', '.join(f'{k} {v}' for k, v in sorted(reasons.items()))}; see {self.failures_path})" if reasons else ""
+        threads = f" x {self.threads} thread{'s' if self.threads != 1 else ''}" if self.threads else ""
         return (
             f"prepare: {self.done} done, {self.skipped} skipped, {self.failed} failed{detail} -> "
-            f"{self.out} ({self.samples} samples, {self.seconds:.1f} s)"
+            f"{self.out} ({self.samples} samples, {self.seconds:.1f} s, {self.workers} worker"
+            f"{'s' if self.workers != 1 else ''}{threads}; published {self.tail_seconds:.1f} s after the last video; "
+            f"peak disk {_size(self.peak_disk_bytes)}, file {_size(self.file_bytes)})"
         )
 
 
@@ -205,22 +251,23 @@ class VideoProcessor:
             self._backend = None
 
     def pose(self, record: VideoRecord, frames: np.ndarray, fps: float):
-        from stadnet_keras.pose.openpose import list_openpose_frames, read_openpose_dir
+        from stadnet_keras.pose.formats import pose_input, read_pose
 
         folder = record.pose_path(self.config.pose_root)
         height, width = frames.shape[1:3]
         if folder is None:
             return self.backend.extract_frames(frames, fps, source=str(record.path))
-        if not folder.is_dir() or not list_openpose_frames(folder):
-            raise VideoFailure("pose_missing", f"{folder}: no OpenPose *_keypoints.json folder for this video")
+        source = pose_input(folder)  # an OpenPose folder, or <folder>.json / .pose of another tool
+        if source is None or (source.is_dir() and not any(source.glob("*.json"))):
+            raise VideoFailure("pose_missing", f"{folder}: no OpenPose *_keypoints.json folder (nor {folder.name}.json / .pose) for this video")
         try:
-            sequence = read_openpose_dir(folder, fps=fps, width=width, height=height,
-                                         choose="center" if self.config.person is None else self.config.person)
+            sequence = read_pose(source, fps=fps, width=width, height=height,
+                                 choose="center" if self.config.person is None else self.config.person)
         except ValueError as error:
             raise VideoFailure("pose_invalid", str(error))
         if len(sequence) < frames.shape[0]:
             raise VideoFailure(
-                "pose_too_short", f"{folder}: the JSON folder has {len(sequence)} frames, the video {frames.shape[0]}"
+                "pose_too_short", f"{source}: the pose has {len(sequence)} frames, the video {frames.shape[0]}"
             )
         return sequence[: frames.shape[0]]
 
@@ -274,14 +321,15 @@ def process_record(processor: VideoProcessor, record: VideoRecord) -> tuple[str,
 
 
 # --------------------------------------------------------------------------- work folder
-def _atomic_savez(path: Path, arrays: dict) -> None:
-    with atomic_path(path) as temporary:  # the temporary name ends in .npz too: savez keeps it
-        np.savez_compressed(temporary, **arrays)
-
-
 def parts_directory(out) -> Path:
+    """``OUT.parts``: the work folder (``config.json`` and the parts in flight)."""
     out = Path(out)
     return out.with_name(out.name + ".parts")
+
+
+def part_path(parts, record: VideoRecord) -> Path:
+    """``OUT.parts/<video id>.h5``: the part of a finished video (:func:`stadnet_keras.data.store.write_part`)."""
+    return Path(parts) / f"{record.video_id}.h5"
 
 
 def default_failures_path(out) -> Path:
@@ -289,38 +337,53 @@ def default_failures_path(out) -> Path:
     return out.with_name((out.stem if out.suffix in (".h5", ".hdf5") else out.name) + ".failures.csv")
 
 
-def open_parts(out, config: PrepareConfig, restart: bool = False) -> Path:
-    """Create (or check and reuse) the work folder of ``out``."""
-    parts = parts_directory(out)
+def _changed(previous: dict, wanted: dict) -> list[str]:
+    return sorted(key for key in set(previous) | set(wanted) if previous.get(key) != wanted.get(key))
+
+
+def check_earlier_work(out, config: PrepareConfig, output: bool = True) -> None:
+    """Refuse to mix: ``OUT.parts``, the store or (with ``output``) ``OUT`` prepared with other settings.
+
+    Raises:
+        ValueError: one line naming the file, the settings that differ and ``--restart``.
+    """
+    from stadnet_keras.data.hdf5 import partial_path
+    from stadnet_keras.data.store import earlier_settings, previous_path
+
     wanted = config.to_dict()
-    if restart and parts.exists():
-        shutil.rmtree(parts)
+    stored = parts_directory(out) / "config.json"
+    candidates = [(parts_directory(out), json.loads(stored.read_text()) if stored.is_file() else None)]
+    for path in (partial_path(out), previous_path(out)) + ((Path(out),) if output else ()):
+        candidates.append((path, earlier_settings(path) if path.is_file() else None))
+    for path, previous in candidates:
+        if previous is not None and previous != wanted:
+            changed = _changed(previous, wanted)
+            raise ValueError(
+                f"{path}: the finished videos there were prepared with other settings ({', '.join(changed)}); "
+                f"rerun with --restart to discard them. Received: {json.dumps({k: wanted.get(k) for k in changed})}"
+            )
+
+
+def open_parts(out, config: PrepareConfig, restart: bool = False) -> Path:
+    """Create (or check and reuse) the work folder of ``out``; ``restart`` also discards the store."""
+    from stadnet_keras.data.hdf5 import partial_path
+    from stadnet_keras.data.store import previous_path
+
+    parts = parts_directory(out)
+    if restart:
+        if parts.exists():
+            shutil.rmtree(parts)
+        for path in (partial_path(out), previous_path(out)):
+            if path.exists():
+                path.unlink()
+    check_earlier_work(out, config, output=not restart)
     parts.mkdir(parents=True, exist_ok=True)
     for stale in parts.glob(".*.tmp*"):
         stale.unlink()
     stored = parts / "config.json"
-    if stored.is_file():
-        previous = json.loads(stored.read_text())
-        if previous != wanted:
-            changed = sorted(key for key in set(previous) | set(wanted) if previous.get(key) != wanted.get(key))
-            raise ValueError(
-                f"{parts}: the finished videos there were prepared with other settings ({', '.join(changed)}); "
-                f"rerun with --restart to discard them. Received: {json.dumps({k: wanted.get(k) for k in changed})}"
-            )
-    else:
-        atomic_write_text(stored, json.dumps(wanted, indent=2, sort_keys=True))
+    if not stored.is_file():
+        atomic_write_text(stored, json.dumps(config.to_dict(), indent=2, sort_keys=True))
     return parts
-
-
-def _load_part(path: Path, record: VideoRecord) -> dict | None:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except Exception:
-        return None
-    if str(arrays.get("video")) != record.video:
-        return None
-    return arrays
 
 
 def write_failures(path, failures: Sequence[dict]) -> Path:
@@ -341,26 +404,175 @@ def read_failures(path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
-# --------------------------------------------------------------------------- parallel workers
+class _DiskMeter:
+    """The bytes the run's files hold, sampled: the store, a store kept aside, the parts, ``OUT``."""
+
+    def __init__(self, out, parts: Path):
+        from stadnet_keras.data.hdf5 import partial_path
+        from stadnet_keras.data.store import previous_path
+
+        self.files = [partial_path(out), previous_path(out), Path(out)]
+        self.parts = parts
+        self.peak = 0
+
+    def sample(self, extra: Sequence[Path] = ()) -> int:
+        total = 0
+        for path in [*self.files, *extra]:
+            try:
+                total += os.stat(path).st_size
+            except OSError:
+                pass
+        try:
+            with os.scandir(self.parts) as entries:
+                total += sum(entry.stat().st_size for entry in entries if entry.is_file())
+        except OSError:
+            pass
+        self.peak = max(self.peak, total)
+        return total
+
+
+# --------------------------------------------------------------------------- threads and workers
+#: Cores one worker keeps busy (MediaPipe's graph threads beside TensorFlow and OpenCV),
+#: used by ``--workers auto``: 1.15, the CPU / wall time of a 1-worker run on the IsoGD
+#: sample on an idle machine (issue 17; ``benchmarks/prepare_scaling.py`` reports it as
+#: "cores used", which on a loaded machine is the share it got instead).
+WORKER_CORES = 1.15
+#: Memory one worker needs (TensorFlow, MediaPipe, the depth estimators, one decoded
+#: 320 x 240 video and its 224-px crops): 1.26-1.34 GiB peak resident measured on the
+#: IsoGD sample (``benchmarks/prepare_scaling.py``, "max RSS"); longer or larger videos need more.
+WORKER_MEMORY = 1.6e9
+#: The environment variables :func:`limit_threads` sets (read when TensorFlow / OpenMP start).
+THREAD_VARIABLES = ("TF_NUM_INTRAOP_THREADS", "OMP_NUM_THREADS")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity, else ``os.cpu_count()``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def available_memory() -> float | None:
+    """``MemAvailable`` of ``/proc/meminfo`` in bytes (``None`` where there is none)."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) * 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def resolve_workers(workers, videos: int, cores: int | None = None, memory: float | None = None) -> int:
+    """The number of worker processes for ``videos`` videos.
+
+    Args:
+        workers: a count (``>= 1``) or ``"auto"``: ``round(cores / WORKER_CORES)``, at most
+            ``memory / WORKER_MEMORY``, at least 1.
+        videos: videos to prepare (never more workers than videos).
+        cores: cores to use (default :func:`available_cores`).
+        memory: free memory in bytes (default :func:`available_memory`).
+
+    Returns:
+        An int ``>= 1``.
+
+    Example:
+    >>> resolve_workers("auto", 100, cores=2, memory=8e9), resolve_workers("auto", 100, cores=16, memory=8e9)
+    (2, 5)
+    """
+    if isinstance(workers, str):
+        if workers.strip().lower() != "auto":
+            try:
+                workers = int(workers)
+            except ValueError:
+                raise ValueError(f"--workers must be a number >= 1 or 'auto'. Received: {workers!r}") from None
+    if isinstance(workers, str):
+        cores = available_cores() if cores is None else int(cores)
+        memory = available_memory() if memory is None else memory
+        count = max(1, int(round(cores / WORKER_CORES)))
+        if memory is not None:
+            count = min(count, max(1, int(memory // WORKER_MEMORY)))
+    else:
+        count = int(workers)
+        if count < 1:
+            raise ValueError(f"--workers must be a number >= 1 or 'auto'. Received: {workers!r}")
+    return max(1, min(count, int(videos))) if videos > 0 else 1
+
+
+def threads_per_worker(workers: int, cores: int | None = None) -> int:
+    """Threads each of ``workers`` processes may use so that ``workers x threads <= cores`` (at least 1).
+
+    Example:
+    >>> threads_per_worker(2, cores=2), threads_per_worker(3, cores=16), threads_per_worker(4, cores=2)
+    (1, 5, 1)
+    """
+    cores = available_cores() if cores is None else int(cores)
+    return max(1, cores // max(1, int(workers)))
+
+
+def limit_threads(threads: int) -> dict:
+    """Limit this process's TensorFlow, OpenMP and OpenCV thread pools to ``threads`` threads.
+
+    TensorFlow reads ``TF_NUM_INTRAOP_THREADS`` / ``TF_NUM_INTEROP_THREADS`` when its
+    runtime starts, so this must run before the process's first TensorFlow operation (a
+    worker calls it first thing); TensorFlow's inter-op pool gets one thread (the depth
+    estimators are three small MLPs, one call each). When TensorFlow is already imported
+    its ``tf.config.threading`` settings are set too, where it still allows.
+
+    Args:
+        threads: threads per pool (>= 1).
+
+    Returns:
+        ``{"intra_op": threads, "inter_op": 1, "opencv": threads}``.
+    """
+    threads = max(1, int(threads))
+    for name in THREAD_VARIABLES:
+        os.environ[name] = str(threads)
+    os.environ["TF_NUM_INTEROP_THREADS"] = "1"
+    import cv2
+
+    cv2.setNumThreads(threads)
+    if "tensorflow" in sys.modules:
+        tensorflow = sys.modules["tensorflow"]
+        try:
+            tensorflow.config.threading.set_intra_op_parallelism_threads(threads)
+            tensorflow.config.threading.set_inter_op_parallelism_threads(1)
+        except (RuntimeError, AttributeError):  # the runtime is already running: the variables apply to new processes
+            pass
+    return {"intra_op": threads, "inter_op": 1, "opencv": threads}
+
+
 _WORKER: VideoProcessor | None = None  # one per worker process, built by the pool initializer
 
 
-def _initialise_worker(config_dict: dict, depth_estimators) -> None:
+def _initialise_worker(config_dict: dict, depth_estimators, threads: int) -> None:
     global _WORKER
     import faulthandler
     import signal
 
+    limit_threads(threads)
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 <worker pid>` prints the worker's stacks
         faulthandler.register(signal.SIGUSR1, all_threads=True)
     _WORKER = VideoProcessor(PrepareConfig(**config_dict), depth_estimators)
 
 
+def part_schema(config: PrepareConfig) -> dict:
+    """The features schema of parts, store and output for ``config``."""
+    from stadnet_keras.data.hdf5 import features_schema
+
+    return features_schema(config.sequence_length, config.size, static_labels=bool(config.static_labels))
+
+
 def run_one(processor: VideoProcessor, record: VideoRecord, parts: Path) -> dict | None:
     """Process one video and store its part file; returns the failure (or ``None``)."""
-    video_id, arrays, failure = process_record(processor, record)
+    from stadnet_keras.data.store import write_part
+
+    _video_id, arrays, failure = process_record(processor, record)
     if failure is None:
-        _atomic_savez(Path(parts) / f"{video_id}.npz", arrays)
+        write_part(part_path(parts, record), arrays, record, part_schema(processor.config))
     return failure
 
 
@@ -376,8 +588,10 @@ def _stop_pool(pool, grace: float = 20.0) -> None:
     """Shut a process pool down without waiting forever for workers that do not exit.
 
     Workers write their results as part files themselves, so once every future is done
-    (or the run is interrupted) a worker still alive after ``grace`` seconds is terminated;
-    a half-written part is only ever a temporary file, removed on the next run.
+    nothing is lost by terminating them at once (``grace=0``: their TensorFlow and
+    MediaPipe teardown took seconds, after the last video); after an interruption a
+    worker still alive after ``grace`` seconds is terminated. A half-written part is only
+    ever a temporary file, removed on the next run.
     """
     processes = list((getattr(pool, "_processes", None) or {}).values())
     pool.shutdown(wait=False, cancel_futures=True)
@@ -389,18 +603,57 @@ def _stop_pool(pool, grace: float = 20.0) -> None:
             process.join(timeout=5.0)
 
 
-def _run_pool(todo, parts: Path, config: PrepareConfig, depth_estimators, workers: int, handle) -> None:
+#: Up to this many videos, :func:`longest_first` reads each container's frame count (~0.5 ms a
+#: video); beyond, the work left at the end is a negligible part of the run and file sizes do.
+PROBE_LIMIT = 10_000
+
+
+def longest_first(records: Sequence[VideoRecord], probe_limit: int = PROBE_LIMIT) -> list[VideoRecord]:
+    """``records`` by decreasing length, so the pool hands the long videos out first; ties in record order.
+
+    The length is the container's frame count (file size breaks ties, and stands alone
+    for unreadable files and beyond ``probe_limit`` videos). With the longest videos
+    first, the last ones to finish are short, and workers run out of work together.
+
+    Example:
+    >>> [record.video for record in longest_first(records)]  # doctest: +SKIP
+    ['train/001/M_00010.avi', 'train/001/M_00017.avi', ...]
+    """
+    from stadnet_keras.video import video_info
+
+    probe = len(records) <= probe_limit
+
+    def length(record: VideoRecord) -> tuple[int, int]:
+        try:
+            size = os.stat(record.path).st_size
+        except OSError:
+            return 0, 0
+        frames = 0
+        if probe:
+            try:
+                frames = video_info(record.path).frame_count
+            except Exception:  # unreadable: its worker reports it
+                frames = 0
+        return frames, size
+
+    lengths = {record.video: length(record) for record in records}
+    return sorted(records, key=lambda record: tuple(-value for value in lengths[record.video]))
+
+
+def _run_pool(todo, parts: Path, config: PrepareConfig, depth_estimators, workers: int, threads: int, handle) -> None:
     """Run ``todo`` in ``workers`` spawned processes, calling ``handle(record, failure)`` as each ends."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
+    from stadnet_keras.data.store import part_is_complete
+
     context = multiprocessing.get_context("spawn")
-    pending = {record.video_id: record for record in todo}
+    pending = {record.video_id: record for record in longest_first(todo)}
     restarts = 0
     while pending:
-        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=_initialise_worker,
-                                   initargs=(config.to_dict(), depth_estimators))
+        pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context,
+                                   initializer=_initialise_worker, initargs=(config.to_dict(), depth_estimators, threads))
         broken = False
         try:
             futures = {pool.submit(_work, record, str(parts)): record for record in pending.values()}
@@ -413,10 +666,14 @@ def _run_pool(todo, parts: Path, config: PrepareConfig, depth_estimators, worker
                     break
                 del pending[record.video_id]
                 handle(record, failure)
-        finally:
-            _stop_pool(pool, grace=0.0 if broken else 20.0)
+        finally:  # idle workers (every part written) are stopped at once; busy ones get 20 s
+            _stop_pool(pool, grace=0.0 if broken or not pending else 20.0)
         if broken:
             restarts += 1
+            for record in list(pending.values()):  # finished before the pool broke: its part is there
+                if part_is_complete(part_path(parts, record), record.video):
+                    del pending[record.video_id]
+                    handle(record, None)
             if restarts > MAX_POOL_RESTARTS:
                 for record in list(pending.values()):
                     del pending[record.video_id]
@@ -450,12 +707,23 @@ def shard_path(out, shard: tuple | None) -> Path:
 
 
 # --------------------------------------------------------------------------- the whole set
+def output_attributes(config: PrepareConfig, class_names, description: dict, shard=None) -> dict:
+    """The attributes of the features file of a run (before ``fps`` and the pose statistics)."""
+    from stadnet_keras.data.hdf5 import base_attributes
+
+    attrs = base_attributes("features", config.sequence_length, config.size, config.layout, class_names, description,
+                            0.0, **source_provenance(description.get("source") or {}))
+    if shard is not None:
+        attrs["shard"] = f"{shard[0]}/{shard[1]}"
+    return attrs
+
+
 def prepare_dataset(
     records: Sequence[VideoRecord],
     out,
     class_names: Sequence[str],
     config: PrepareConfig | None = None,
-    workers: int = 1,
+    workers: int | str = 1,
     shard=None,
     depth_estimators=None,
     restart: bool = False,
@@ -463,7 +731,7 @@ def prepare_dataset(
     description: dict | None = None,
     progress: bool = True,
     on_video_done: Callable[[int], None] | None = None,
-    clean_parts: bool = False,
+    keep_parts: bool = False,
 ) -> PrepareResult:
     """Prepare ``records`` into a features HDF5 file (see the module docstring).
 
@@ -473,21 +741,28 @@ def prepare_dataset(
         out: the features file (with a shard, the shard's name is derived from it).
         class_names: names of the classes (index = label), stored in the file.
         config: :class:`PrepareConfig`.
-        workers: processes (``<= 1`` runs in this process).
+        workers: processes (``<= 1`` runs in this process) or ``"auto"`` (:func:`resolve_workers`).
         shard: ``"i/n"`` or ``(i, n)``.
         depth_estimators: injected depth estimators (must be picklable when ``workers > 1``);
             ``None`` loads ``config.depth_weights``.
-        restart: discard finished videos of an earlier run.
+        restart: discard finished videos of an earlier run (work folder, store; an
+            existing ``OUT`` is replaced, not reused).
         failures_path: CSV of the failures (default :func:`default_failures_path`).
         description: data-source description stored in the file's ``config`` attribute.
         progress: show a tqdm bar (videos/s, ETA).
         on_video_done: called in this process with the count of videos finished so far
-            (done or failed) after each one (tests use it to interrupt a run).
-        clean_parts: delete the work folder after a run without failures.
+            (done or failed) after each one is in the store (tests use it to interrupt a run).
+        keep_parts: keep the part files (and ``OUT.parts``) after they are in the output.
 
     Returns:
         :class:`PrepareResult`.
+
+    Example:
+    >>> result = prepare_dataset(load_isogd("IsoGD"), "features.h5", CLASS_NAMES, workers="auto")  # doctest: +SKIP
+    >>> print(result.summary())                                                                   # doctest: +SKIP
     """
+    from stadnet_keras.data.store import FeatureStore, earlier_rows, part_is_complete, previous_path, up_to_date
+
     started = time.perf_counter()
     config = config or PrepareConfig()
     records, shard = shard_records(list(records), shard)
@@ -495,71 +770,130 @@ def prepare_dataset(
     out = shard_path(out, shard)
     failures_path = Path(failures_path) if failures_path is not None else default_failures_path(out)
     parts = open_parts(out, config, restart=restart)
+    settings = config.to_dict()
+    full_description = {"prepare": settings, "source": description or {}}
+    attrs = output_attributes(config, class_names, full_description, shard)
+    schema = part_schema(config)
 
     failures: list[dict] = []
-    todo: list[VideoRecord] = []
-    skipped = 0
+    candidates: list[VideoRecord] = []
     for record in records:
         if record.label < 0 and record.label_name is not None:
             failures.append({"video": record.video, "label": record.label_name, "split": record.split,
                              "reason": "unknown_label",
                              "message": f"label {record.label_name!r} is not one of the {len(class_names)} known classes"})
-        elif (parts / f"{record.video_id}.npz").is_file() and _load_part(parts / f"{record.video_id}.npz", record) is not None:
-            skipped += 1
         else:
-            todo.append(record)
+            candidates.append(record)
+    store = FeatureStore(out, candidates, attrs, schema)
+    meter = _DiskMeter(out, parts)
+    sources = [previous_path(out)] + ([] if restart else [out])  # earlier outputs whose rows this run reuses
 
-    bar = None
-    if progress and todo:
-        from tqdm import tqdm
+    def take_part(row: int, record: VideoRecord) -> None:
+        store.open().add_part(row, part_path(parts, record))
+        if not keep_parts:
+            part_path(parts, record).unlink()
 
-        bar = tqdm(total=len(todo), unit="video", desc="prepare", dynamic_ncols=True)
-    finished = 0
-    done = 0
-
-    def handle(record: VideoRecord, failure) -> None:
-        nonlocal finished, done
-        if failure is None:
-            done += 1
-        else:
-            failures.append({"video": record.video, "label": record.label_name or record.label, "split": record.split,
-                             **failure})
-        finished += 1
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(failed=len(failures), refresh=False)
-        if on_video_done is not None:
-            on_video_done(finished)
-
+    todo: list[VideoRecord] = []
+    skipped = 0
     try:
-        if workers <= 1 or len(todo) <= 1:
-            processor = VideoProcessor(config, depth_estimators)
-            try:
-                for record in todo:
-                    handle(record, run_one(processor, record, parts))
-            finally:
-                processor.close()
-        elif todo:
-            _run_pool(todo, parts, config, depth_estimators, int(workers), handle)
-    finally:
-        if bar is not None:
-            bar.close()
+        if store.path.exists():
+            store.open()  # this run's store continues; another run's is set aside as a source
+        reusable = set()
+        for source in sources:
+            reusable |= set(earlier_rows(source, settings, schema))
+        in_parts = {path.name for path in parts.iterdir()}
+        written = store.written
+        for row, record in enumerate(candidates):
+            if written[row]:
+                skipped += 1
+            elif part_path(parts, record).name in in_parts and part_is_complete(part_path(parts, record), record.video):
+                take_part(row, record)
+                skipped += 1
+            elif record.video in reusable:
+                skipped += 1  # its row is copied from the earlier output at the end
+            else:
+                todo.append(record)
+        meter.sample()
 
-    failed_videos = {failure["video"] for failure in failures}
-    kept = [record for record in records if record.video not in failed_videos]
-    order = {record.video: index for index, record in enumerate(records)}
-    failures.sort(key=lambda failure: order.get(failure["video"], 0))
-    full_description = {"prepare": config.to_dict(), "source": description or {}}
-    samples = assemble(parts, kept, out, class_names, config, full_description, shard)
+        workers = resolve_workers(workers, len(todo))
+        threads = threads_per_worker(workers) if workers > 1 else None
+        bar = None
+        if progress and todo:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(todo), unit="video", desc=f"prepare ({workers} worker{'s' if workers > 1 else ''})",
+                       dynamic_ncols=True)
+        finished = 0
+        done = 0
+        last_video = time.perf_counter()
+
+        def handle(record: VideoRecord, failure) -> None:
+            nonlocal finished, done, last_video
+            if failure is None:
+                take_part(store.rows[record.video], record)
+                done += 1
+            else:
+                failures.append({"video": record.video, "label": record.label_name or record.label,
+                                 "split": record.split, **failure})
+            finished += 1
+            last_video = time.perf_counter()
+            meter.sample()
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(failed=len(failures), refresh=False)
+            if on_video_done is not None:
+                on_video_done(finished)
+
+        try:
+            if workers <= 1 or len(todo) <= 1:
+                processor = VideoProcessor(config, depth_estimators)
+                try:
+                    for record in todo:
+                        handle(record, run_one(processor, record, parts))
+                finally:
+                    processor.close()
+            elif todo:
+                _run_pool(todo, parts, config, depth_estimators, workers, threads, handle)
+        finally:
+            if bar is not None:
+                bar.close()
+        last_video = time.perf_counter() if not todo else last_video
+
+        failed_videos = {failure["video"] for failure in failures}
+        kept = [record for record in candidates if record.video not in failed_videos]
+        order = {record.video: index for index, record in enumerate(records)}
+        failures.sort(key=lambda failure: order.get(failure["video"], 0))
+        if not store.is_open and not done and up_to_date(out, kept, attrs):
+            samples = len(kept)  # nothing new: the published file is already this run's
+        else:
+            store.open()
+            missing = [row for row in np.flatnonzero(~store.written) if candidates[row].video not in failed_videos]
+            for source in sources:
+                store.seed(source, settings, missing)
+                missing = [row for row in missing if not store.written[row]]
+            if missing:  # a video counted as finished whose row is nowhere (an earlier file changed meanwhile)
+                raise RuntimeError(f"{out}: {len(missing)} videos finished earlier are no longer in {store.path} or "
+                                   f"{out}; rerun to prepare them. Received: {candidates[missing[0]].video}")
+            meter.sample()
+            samples = store.finish(on_disk=meter.sample)
+    except BaseException:
+        store.suspend()
+        raise
+    if previous_path(out).exists():
+        previous_path(out).unlink()
+    published = time.perf_counter()
+    meter.sample()
     written_failures = None
     if failures:
         written_failures = write_failures(failures_path, failures)
     elif failures_path.exists():
         failures_path.unlink()
-    if clean_parts and not failures:
+    if not keep_parts:
         shutil.rmtree(parts, ignore_errors=True)
     return PrepareResult(out=out, done=done, skipped=skipped, failures=failures, samples=samples,
-                         seconds=time.perf_counter() - started, failures_path=written_failures)
+                         seconds=time.perf_counter() - started, failures_path=written_failures, workers=workers,
+                         threads=threads, tail_seconds=published - last_video, peak_disk_bytes=meter.peak,
+                         file_bytes=os.stat(out).st_size if out.exists() else 0)
 
 
 def source_provenance(source: dict) -> dict:
@@ -593,36 +927,6 @@ def source_provenance(source: dict) -> dict:
     return {"dataset": str(dataset), "synthetic": bool(synthetic), "split_scheme": str(source.get("split") or "official")}
 
 
-def assemble(parts: Path, records: Sequence[VideoRecord], out, class_names, config: PrepareConfig, description: dict,
-             shard=None) -> int:
-    """Write the features file from the finished parts of ``records`` (in that order), atomically."""
-    from stadnet_keras.data.hdf5 import features_writer
-
-    static = bool(config.static_labels)
-    loaded_fps = []
-    for record in records:
-        with np.load(parts / f"{record.video_id}.npz", allow_pickle=False) as data:
-            loaded_fps.append(float(data["fps"]))
-    fps = float(np.median(loaded_fps)) if loaded_fps else 0.0
-    writer = features_writer(out, len(records), config.size, class_names, layout=config.layout,
-                             sequence_length=config.sequence_length, config=description, fps=fps, static_labels=static,
-                             **source_provenance(description.get("source") or {}))
-    try:
-        if shard is not None:
-            writer.set_attr("shard", f"{shard[0]}/{shard[1]}")
-        for index, record in enumerate(records):
-            with np.load(parts / f"{record.video_id}.npz", allow_pickle=False) as data:
-                sample = {name: data[name] for name in PART_FIELDS if name in data.files}
-                sample.update(label=record.label, length=int(data["length"]), video=record.video, split=record.split,
-                              fps=float(data["fps"]))
-            writer.write(index, **sample)
-    except BaseException:
-        writer.abort()
-        raise
-    writer.close()
-    return len(records)
-
-
 # --------------------------------------------------------------------------- data sources
 def load_records(args) -> tuple[list[VideoRecord], list[str], dict]:
     """Records, class names and a description from the data-source options of ``stadnet prepare``.
@@ -635,7 +939,8 @@ def load_records(args) -> tuple[list[VideoRecord], list[str], dict]:
     Returns:
         ``(records, class names, description of the source)``.
     """
-    from stadnet_keras.data.manifest import load_folder_dataset, load_manifest, parse_class_names
+    from stadnet_keras.data.manifest import load_custom_records, parse_class_names
+    from stadnet_keras.data.records import DEFAULT_HOLDOUT
 
     classes = parse_class_names(args.classes)
     if args.isogd:
@@ -653,13 +958,18 @@ def load_records(args) -> tuple[list[VideoRecord], list[str], dict]:
             lookup = {name: index for index, name in enumerate(classes)}
             records = [r.replace(label=lookup.get(r.label_name, -1)) if r.label >= 0 else r for r in records]
             names = list(classes)
-    elif args.manifest:
-        records, names = load_manifest(args.manifest, class_names=classes, unknown_labels="keep")
-        description = {"kind": "manifest", "path": str(Path(args.manifest).absolute())}
-    elif args.folder:
-        manifest = Path(args.out).with_name(Path(args.out).stem + ".manifest.csv")
-        records, names = load_folder_dataset(args.folder, class_names=classes, manifest=manifest)
-        description = {"kind": "folder", "root": str(Path(args.folder).absolute()), "manifest": str(manifest.absolute())}
+    elif args.manifest or args.folder:  # own gestures: splits drawn when the source gives none (manifest.py)
+        manifest = Path(args.out).with_name(Path(args.out).stem + ".manifest.csv") if args.folder else None
+        records, names, splits = load_custom_records(
+            folder=args.folder, manifest=None if args.folder else args.manifest, class_names=classes,
+            manifest_out=manifest, split_by="none" if args.split == "paper" else getattr(args, "split_by", "auto"),
+            holdout=getattr(args, "holdout", DEFAULT_HOLDOUT), seed=getattr(args, "split_seed", 7),
+            subject_pattern=getattr(args, "subject_pattern", None))
+        if args.folder:
+            description = {"kind": "folder", "root": str(Path(args.folder).absolute()), "manifest": str(manifest.absolute())}
+        else:
+            description = {"kind": "manifest", "path": str(Path(args.manifest).absolute())}
+        description["splits"] = splits
     else:
         raise ValueError("give a data source: --isogd ROOT, --manifest CSV or --folder ROOT. Received: none")
     if args.split == "paper" and not args.isogd:

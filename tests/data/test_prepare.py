@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 import pytest
 
-from stadnet_keras.data.hdf5 import check_file, read_all
+from stadnet_keras.data.hdf5 import PoseStatistics, check_file, partial_path, read_all
 from stadnet_keras.data.isogd import load_isogd
 from stadnet_keras.data.merge import merge_files
 from stadnet_keras.data.prepare import PrepareConfig, parts_directory, prepare_dataset, read_failures, source_provenance
@@ -81,11 +81,30 @@ def test_prepare_content(synth_set, reference):
     train = data["split"] == "train"
     frames = data["pose"][train][mask[train]].astype(np.float64)
     np.testing.assert_allclose(attrs["pose_mean"], frames.mean(axis=0), rtol=1e-4, atol=1e-5)
+    # summed row by row as videos arrived, yet the very bits of PoseStatistics over the finished file
+    statistics = PoseStatistics()
+    for index in np.flatnonzero(train):
+        statistics.add(data["pose"][index], mask[index])
+    mean, std = statistics.result()
+    assert attrs["pose_mean"].tobytes() == mean.tobytes() and attrs["pose_std"].tobytes() == std.tobytes()
+    assert attrs["pose_stats_split"] == "train" and attrs["fps"] == float(np.median(data["fps"].astype(np.float64)))
+    assert not {"done", "complete", "prepare_rows"} & set(attrs)  # the store's own attributes are gone
     assert not result.failures_path and not (result.out.parent / "features.failures.csv").exists()
+    # one copy on disk: no parts folder, no store; the peak counts the file itself at least
+    assert not parts_directory(result.out).exists() and not partial_path(result.out).exists()
+    assert result.file_bytes == result.out.stat().st_size and result.peak_disk_bytes >= result.file_bytes
+    assert result.tail_seconds < 5.0 and "peak disk" in result.summary()
 
 
 class Interrupted(Exception):
     pass
+
+
+def _rows_written(store) -> int:
+    import h5py
+
+    with h5py.File(store, "r") as handle:
+        return int((handle["length"][...] > 0).sum())
 
 
 def test_resume_after_interruption_equals_uninterrupted_run(synth_set, reference, tmp_path):
@@ -100,7 +119,8 @@ def test_resume_after_interruption_equals_uninterrupted_run(synth_set, reference
         prepare_dataset(records, out, synth_set.class_names, _config(synth_set), depth_estimators=BodyScaledDepth(),
                         progress=False, on_video_done=stop_after_three)
     assert not out.exists()
-    assert len(list(parts_directory(out).glob("*.npz"))) == 3
+    # the three finished videos are in the store, their parts (the journal) already gone
+    assert _rows_written(partial_path(out)) == 3 and not list(parts_directory(out).glob("*.h5"))
     resumed = prepare_dataset(records, out, synth_set.class_names, _config(synth_set), depth_estimators=BodyScaledDepth(),
                               progress=False)
     assert (resumed.done, resumed.skipped, resumed.failed) == (5, 3, 0)
@@ -116,6 +136,65 @@ def test_resume_after_interruption_equals_uninterrupted_run(synth_set, reference
                         depth_estimators=BodyScaledDepth(), progress=False)
 
 
+_KILLED_RUN = """
+import os, signal, sys
+from pathlib import Path
+from stadnet_keras.data.isogd import load_isogd
+from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+from tests.data.helpers import BodyScaledDepth
+root, out, names = Path(sys.argv[1]), sys.argv[2], sys.argv[3].split(",")
+config = PrepareConfig(size=75, pose_root=root / "pose", static_labels=root / "static_labels")
+kill = lambda count: os.kill(os.getpid(), signal.SIGKILL) if count == 3 else None
+prepare_dataset(load_isogd(root), out, names, config, depth_estimators=BodyScaledDepth(), progress=False,
+                on_video_done=kill)
+"""
+
+
+def test_kill_9_and_rerun_equals_an_uninterrupted_run(synth_set, reference, tmp_path):
+    """A run killed with SIGKILL (no cleanup, the store never closed) resumes to the same file."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    records, fresh = reference
+    out = tmp_path / "features.h5"
+    project = Path(__file__).resolve().parents[2]
+    killed = subprocess.run([sys.executable, "-c", _KILLED_RUN, str(synth_set.root), str(out),
+                             ",".join(synth_set.class_names)], cwd=project, capture_output=True, text=True, timeout=300)
+    assert killed.returncode == -9, killed.stderr[-2000:]
+    assert not out.exists() and _rows_written(partial_path(out)) == 3
+    resumed = prepare_dataset(records, out, synth_set.class_names, _config(synth_set), depth_estimators=BodyScaledDepth(),
+                              progress=False)
+    assert (resumed.done, resumed.skipped, resumed.failed) == (5, 3, 0)
+    assert_same_file(out, fresh.out)
+    assert not partial_path(out).exists() and not parts_directory(out).exists()
+
+
+class NoDepth:
+    def predict(self, body_ref):
+        raise AssertionError("this video should not have been computed again")
+
+
+def test_rows_of_an_earlier_file_are_reused_and_parts_kept_on_request(synth_set, reference, tmp_path):
+    """Other splits, same settings: nothing is recomputed, the features are the earlier file's."""
+    records, fresh = reference
+    out = tmp_path / "features.h5"
+    shutil.copy(fresh.out, out)
+    moved = [record.replace(split="test") if record.split == "valid" else record for record in records]
+    again = prepare_dataset(moved, out, synth_set.class_names, _config(synth_set), depth_estimators=NoDepth(),
+                            progress=False)  # a video computed here would fail
+    assert (again.done, again.skipped, again.failed) == (0, 8, 0)
+    before, after = read_all(fresh.out), read_all(out)
+    assert after["split"].tolist() == [record.split for record in moved]
+    for name in ("pose", "left", "right", "hand_present", "length", "fps", "static_left", "static_right"):
+        assert np.array_equal(before[name], after[name]), name
+    assert after["attrs"]["pose_mean"].tobytes() == before["attrs"]["pose_mean"].tobytes()  # train rows unchanged
+    # keep_parts: the journal stays, one part per video
+    kept = prepare_dataset(records[:2], tmp_path / "kept.h5", synth_set.class_names, _config(synth_set),
+                           depth_estimators=BodyScaledDepth(), progress=False, keep_parts=True)
+    assert kept.done == 2 and len(list(parts_directory(kept.out).glob("*.h5"))) == 2
+
+
 def test_shards_merged_equal_unsharded(synth_set, reference, tmp_path):
     records, fresh = reference
     out = tmp_path / "features.h5"
@@ -125,6 +204,13 @@ def test_shards_merged_equal_unsharded(synth_set, reference, tmp_path):
                              depth_estimators=BodyScaledDepth(), progress=False)
     assert first.out.name == "features.shard-1-of-2.h5" and second.out.name == "features.shard-2-of-2.h5"
     assert first.samples + second.samples == 8 and first.samples == 4
+    # the second shard holds no train video: its statistics are over every row, the bits of PoseStatistics
+    shard = read_all(second.out)
+    statistics = PoseStatistics()
+    for pose, valid in zip(shard["pose"], valid_mask(shard["length"], 40)):
+        statistics.add(pose, valid)
+    assert shard["attrs"]["pose_stats_split"] == "all"
+    assert shard["attrs"]["pose_mean"].tobytes() == statistics.result()[0].tobytes()
     from stadnet_keras.cli import main
 
     assert main(["merge", "--out", str(tmp_path / "merged.h5"), str(second.out), str(first.out)]) == 0  # any order
@@ -156,7 +242,7 @@ def _tiny_depth_weights(directory):
     return directory
 
 
-def test_failures_recorded_and_the_rest_finished(synth_set, tmp_path):
+def test_failures_recorded_and_the_rest_finished(synth_set, tmp_path, capsys):
     from stadnet_keras.cli import main
     from stadnet_keras.pose.keypoints import PoseSequence
     from stadnet_keras.pose.openpose import write_openpose_dir
@@ -206,9 +292,14 @@ def test_failures_recorded_and_the_rest_finished(synth_set, tmp_path):
     assert data["video"].tolist() == [str(good[0].path)]
     assert data["label"].tolist() == [good[0].label]
     assert np.isfinite(data["pose"]).all()
-    # rerun: the finished video is skipped, failures are retried, --allow-failures exits 0
+    # the failed rows were left out by a copy of the written ones: no store, no parts remain
+    assert not partial_path(out).exists() and not parts_directory(out).exists()
+    # rerun: the finished video is reused from the file, failures are retried, --allow-failures exits 0
+    capsys.readouterr()
     assert main(arguments + ["--allow-failures"]) == 0
+    assert "0 done, 1 skipped, 6 failed" in capsys.readouterr().out
     assert len(read_failures(tmp_path / "out" / "features.failures.csv")) == 6
+    assert np.array_equal(read_all(out)["pose"], data["pose"])
 
 
 def test_cli_sources_classes_and_selection(synth_set, tmp_path):
@@ -249,6 +340,11 @@ def test_cli_sources_classes_and_selection(synth_set, tmp_path):
     assert description["manifest"] == str(tmp_path / "f.manifest.csv")
     with pytest.raises(ValueError, match="data source"):
         load_records(parser.parse_args(["--out", "f.h5"]))
+    # --workers: a count or auto; --keep-parts
+    given = parser.parse_args(["--out", "f.h5", "--workers", "auto", "--keep-parts"])
+    assert (given.workers, given.keep_parts) == ("auto", True) and parser.parse_args(["--out", "f", "--workers", "3"]).workers == 3
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--out", "f.h5", "--workers", "0"])
 
 
 def test_source_provenance_is_stated_from_the_data_source(tmp_path):
@@ -265,3 +361,55 @@ def test_source_provenance_is_stated_from_the_data_source(tmp_path):
     assert source_provenance({"kind": "manifest", "path": str(synth / "m.csv"), "dataset": "praxis", "synthetic": False,
                               "split": "paper"}) == {"dataset": "praxis", "synthetic": False, "split_scheme": "paper"}
     assert source_provenance({}) == {"dataset": "custom", "synthetic": False, "split_scheme": "official"}
+
+
+def test_worker_count_threads_and_order(synth_set, tmp_path):
+    """--workers auto from cores, measured CPU per worker and memory; threads so workers x threads <= cores."""
+    from stadnet_keras.data.prepare import (
+        WORKER_CORES, WORKER_MEMORY, longest_first, resolve_workers, threads_per_worker,
+    )
+    from stadnet_keras.data.records import VideoRecord
+
+    assert WORKER_CORES == 1.15
+    assert resolve_workers("auto", 100, cores=2, memory=64e9) == 2  # round(2 / 1.15) = round(1.74)
+    assert resolve_workers("auto", 100, cores=16, memory=64e9) == 14  # round(13.9)
+    assert resolve_workers("auto", 100, cores=16, memory=3.5 * WORKER_MEMORY) == 3  # memory-bound
+    assert resolve_workers("auto", 5, cores=16, memory=64e9) == 5 and resolve_workers("AUTO", 100, cores=1, memory=None) == 1
+    assert resolve_workers(4, 2) == 2 and resolve_workers("3", 10) == 3 and resolve_workers(8, 0) == 1
+    with pytest.raises(ValueError, match="Received: 'many'"):
+        resolve_workers("many", 3)
+    with pytest.raises(ValueError, match="Received: 0"):
+        resolve_workers(0, 3)
+    assert [threads_per_worker(count, cores=16) for count in (1, 2, 3, 14, 32)] == [16, 8, 5, 1, 1]
+    assert all(count * threads_per_worker(count, cores=cores) <= cores
+               for cores in (1, 2, 3, 8, 16) for count in range(1, cores + 1))
+    # the longest videos are handed out first; unreadable files by size, equal ones in record order
+    for name, size in (("a.avi", 10), ("b.avi", 30), ("c.avi", 20), ("d.avi", 30)):
+        (tmp_path / name).write_bytes(b"x" * size)
+    records = [VideoRecord(name, root=str(tmp_path)) for name in ("a.avi", "b.avi", "c.avi", "d.avi", "missing.avi")]
+    assert [record.video for record in longest_first(records)] == ["b.avi", "d.avi", "c.avi", "a.avi", "missing.avi"]
+    videos = synth_set.records
+    frames = [video_info(record.path).frame_count for record in videos]
+    ordered = longest_first(videos)
+    assert [video_info(record.path).frame_count for record in ordered] == sorted(frames, reverse=True)
+    assert len(set(frames)) > 2  # the order is not the record order by chance
+    assert [record.video for record in longest_first(videos, probe_limit=0)] == [  # beyond the limit: file sizes
+        record.video for record in sorted(videos, key=lambda record: -record.path.stat().st_size)]
+
+
+def test_each_worker_limits_its_thread_pools(synth_set):
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    import cv2
+
+    from stadnet_keras.data.prepare import _initialise_worker
+
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=context, initializer=_initialise_worker,
+                             initargs=(_config(synth_set).to_dict(), BodyScaledDepth(), 3)) as pool:
+        settings = [pool.submit(os.getenv, name).result()
+                    for name in ("TF_NUM_INTRAOP_THREADS", "TF_NUM_INTEROP_THREADS", "OMP_NUM_THREADS")]
+        assert settings == ["3", "1", "3"]
+        assert pool.submit(cv2.getNumThreads).result() == 3

@@ -224,6 +224,58 @@ def test_segment_input_equals_the_offline_pipeline_on_the_clip_alone(tiny_run):
     assert events[0].score == pytest.approx(float(probabilities.max()), rel=1e-3)
 
 
+def test_warm_up_traces_the_head_so_the_first_gesture_costs_what_the_next_cost(tiny_run):
+    """The first head call after warm_up is within 3x of the next ones; without warm_up it traces (> 3x)."""
+    import time
+
+    from stadnet_keras.inference.live import head_input_shapes
+    from stadnet_keras.models.static_detector import static_class_names
+
+    class ShapeOnlyDetector:  # the detector's own warm-up is a batch of two crops; its tracing is not timed here
+        input_shape = (None, SIZE, SIZE, 3)
+
+        def __init__(self):
+            self.batches = []
+
+        def predict_on_batch(self, images):
+            self.batches.append(np.asarray(images).shape)
+
+    rng = np.random.default_rng(2)
+    inputs = {"left_embedding": rng.normal(size=(1, 40, EMBEDDING_DIM)).astype(np.float32),
+              "right_embedding": rng.normal(size=(1, 40, EMBEDDING_DIM)).astype(np.float32),
+              "pose": rng.normal(size=(1, 40, 129)).astype(np.float32)}  # what segment_inputs gives the head
+    names = static_class_names(tiny_run["detector"])
+
+    def first_over_next(warm: bool):
+        head = keras.saving.load_model(tiny_run["run"] / "head.keras")  # a fresh model: nothing traced yet
+        detector = ShapeOnlyDetector()
+        recognizer = StreamRecognizer(head, detector, CLASS_NAMES, names, PinholeDepth(), fps=10.0, frame_height=240)
+        if warm:
+            recognizer.warm_up()
+            assert detector.batches == [(2, SIZE, SIZE, 3)]
+        seconds = []
+        for _ in range(4):
+            started = time.perf_counter()
+            recognizer.head.predict_on_batch(inputs)
+            seconds.append(time.perf_counter() - started)
+        return seconds[0] / float(np.median(seconds[1:])), head
+
+    # 1.5x measured warm (a second try absorbs a scheduling spike on a loaded machine), 80-280x cold
+    assert any(first_over_next(warm=True)[0] < 3.0 for _ in range(2))
+    cold, head = first_over_next(warm=False)
+    assert cold > 3.0  # the check can fail: tracing costs far more than a call
+    # the sequence length is the named pose input's, whatever the order Keras lists the inputs in
+    assert isinstance(head.input_shape, list) and head_input_shapes(head)["pose"] == (40, 129)
+
+    class NamedShapes:
+        input_shape = {"left_embedding": (None, 40, EMBEDDING_DIM), "right_embedding": (None, 40, EMBEDDING_DIM),
+                       "pose": (None, 30, 129)}
+
+    recognizer = StreamRecognizer(NamedShapes(), ShapeOnlyDetector(), CLASS_NAMES, names, PinholeDepth(), fps=10.0,
+                                  frame_height=240)
+    assert recognizer.sequence_length == 30
+
+
 def test_mid_stream_segment_pose_is_dynamic_features_of_the_segment_alone(streamed):
     stream, recognizer = streamed["stream"], streamed["recognizer"]
     reference = filter_pose(stream.sequence).to_reference_frame(1080)
