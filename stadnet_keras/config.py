@@ -28,7 +28,7 @@ import dataclasses
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
 import yaml
 
@@ -71,21 +71,28 @@ class StaticDetectorConfig:
         input_size: crop side the detector takes (`null`: the crop size of its training
             data, i.e. a features file's `S`, else `prepare.crop_size`). A features file
             whose crops differ is an error, never a silent resize.
-        weights: initial Inception V3 weights: `imagenet`, `none` (random) or a path.
+        weights: initial Inception V3 weights: `none` (random, the default: nothing is
+            downloaded), `imagenet` (Keras downloads them on first use) or a path.
         epochs: training epochs (0: save the initial detector untrained).
         batch_size: crops per training batch.
         learning_rate: Adam learning rate.
         run_eagerly: no graph tracing (debugging, a few tiny steps).
         embed_batch_size: frames per detector call in `stadnet embed`.
+        frame_stride: features files: train on the crops of every k-th frame only
+            (neighbouring frames are near copies; validation keeps every frame).
+        bn_recalibration_batches: training batches over which the BatchNorm statistics
+            are re-estimated after training (0: off).
     """
 
     input_size: Optional[int] = None
-    weights: Optional[str] = "imagenet"
+    weights: Optional[str] = "none"
     epochs: int = 10
     batch_size: int = 32
     learning_rate: float = 1e-4
     run_eagerly: bool = False
     embed_batch_size: int = 64
+    frame_stride: int = 1
+    bn_recalibration_batches: int = 50
 
 
 @dataclass
@@ -221,7 +228,8 @@ class TrainingConfig:
         checkpoint: checkpoint options.
         jit_compile: XLA compilation of the train step (`null`: Keras' "auto").
         run_eagerly: run the train step eagerly (debugging; tiny models in tests).
-        verbose: Keras `fit` verbosity (0 silent, 1 progress bar, 2 one line per epoch).
+        verbose: Keras `fit` verbosity: 0 silent, 1 a progress bar per batch, 2 one line per
+            epoch, or `auto` (1 in a terminal, 2 in a log); `stadnet train --progress` wins.
     """
 
     seed: int = 7
@@ -238,7 +246,7 @@ class TrainingConfig:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     jit_compile: Optional[bool] = None
     run_eagerly: bool = False
-    verbose: int = 2
+    verbose: Union[int, str] = "auto"
 
 
 @dataclass
@@ -395,6 +403,8 @@ def _validate(config: StaDNetConfig) -> StaDNetConfig:
             "config keys 'training.pretrain.epochs' >= 0 and 'training.pretrain.top_k' >= 1 expected. "
             f"Received: epochs={training.pretrain.epochs}, top_k={training.pretrain.top_k}"
         )
+    if training.verbose not in (0, 1, 2, "auto"):
+        raise ValueError(f"config key 'training.verbose' must be 0, 1, 2 or auto. Received: {training.verbose!r}")
     if training.batch_size < 1:
         raise ValueError(f"config key 'training.batch_size' must be >= 1. Received: {training.batch_size}")
     _validate_pipeline(config)
@@ -423,6 +433,8 @@ def _validate_pipeline(config: StaDNetConfig) -> None:
         ("static_detector.epochs", detector.epochs, 0),
         ("static_detector.batch_size", detector.batch_size, 1),
         ("static_detector.embed_batch_size", detector.embed_batch_size, 1),
+        ("static_detector.frame_stride", detector.frame_stride, 1),
+        ("static_detector.bn_recalibration_batches", detector.bn_recalibration_batches, 0),
     ):
         if value < minimum:
             raise ValueError(f"config key {key!r} must be >= {minimum}. Received: {value}")

@@ -206,7 +206,9 @@ def plan(
         dataset: ``evaluate --dataset`` (the paper table to compare with).
         evaluate_options: more ``evaluate`` arguments (e.g. ``["--timing-repeats", "5"]``).
         predict_clip: with ``synth``: ``evaluate`` also times the first test clip end to
-            end, and a last ``predict`` step renders it with an overlay video.
+            end, and a last ``predict`` step renders it with an overlay video showing its
+            true and predicted labels. The clip is fixed in advance (the first line of
+            the test list), so the overlay shows a typical result, right or wrong.
         progress: progress bars in ``prepare`` and ``embed``.
 
     Returns:
@@ -274,9 +276,12 @@ def plan(
     steps.append(("evaluate on the held-out test split" + (" (and time one clip end to end)" if clip else ""),
                   evaluate, layout.evaluation_dir / "metrics.json"))
     if clip is not None:
-        steps.append(("predict one held-out clip end to end, with an overlay video",
+        # the first clip of the test list, fixed before training (never chosen by its result); its
+        # true label comes from the synthetic manifest and is drawn next to the prediction
+        steps.append(("predict the first held-out test clip end to end, with an overlay video (true and predicted labels)",
                       ["predict", str(clip), "--run", str(layout.run_dir), "--pose-dir", str(clip_pose),
                        "--render", str(layout.overlay), "--output", str(layout.prediction), "--no-static",
+                       "--labels-from", str(layout.synth / "manifest.csv"),
                        *_config_argv("predict", config, settings)], layout.prediction))
     return [Step(f"{number}/{len(steps)} {title}", tuple(argv), done)
             for number, (title, argv, done) in enumerate(steps, start=1)]

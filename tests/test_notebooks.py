@@ -131,10 +131,26 @@ def smoke_run(tmp_path_factory):
     return smoke
 
 
+#: where ``make notebooks`` wants the executed notebooks (a git-ignored folder of the repo)
+NOTEBOOK_OUT_VARIABLE = "STADNET_NOTEBOOK_OUT"
+
+
+def _executed_root(tmp_path_factory):
+    """``$STADNET_NOTEBOOK_OUT`` when set (``make notebooks``: notebooks/executed), else a temporary folder."""
+    wanted = os.environ.get(NOTEBOOK_OUT_VARIABLE)
+    if not wanted:
+        return tmp_path_factory.mktemp("notebook_outputs")
+    root = Path(wanted)
+    root = root if root.is_absolute() else PROJECT_ROOT / root
+    root.mkdir(parents=True, exist_ok=True)
+    return root
+
+
 @pytest.fixture(scope="session")
 def execute(kernel, tmp_path_factory):
-    """``execute(name, **parameters) -> (executed notebook, its OUT_DIR)``."""
-    root = tmp_path_factory.mktemp("notebook_outputs")
+    """``execute(name, **parameters) -> (executed notebook, its OUT_DIR)``: ``ROOT/NAME.ipynb`` (with outputs)
+    and ``ROOT/NAME/`` (its tables and figures), ROOT from :func:`_executed_root`."""
+    root = _executed_root(tmp_path_factory)
 
     def run(name, **parameters):
         out_dir = root / name
@@ -143,7 +159,7 @@ def execute(kernel, tmp_path_factory):
         client = nbclient.NotebookClient(notebook, kernel_name=kernel, timeout=600, allow_errors=False,
                                          resources={"metadata": {"path": str(NOTEBOOK_DIR)}})
         client.execute()
-        nbformat.write(notebook, root / f"{name}.executed.ipynb")
+        nbformat.write(notebook, root / f"{name}.ipynb")
         return notebook, out_dir
 
     return run
@@ -181,6 +197,21 @@ def test_stored_notebooks_have_no_outputs_and_a_parameters_cell():
         # the parameters cell is the first code cell, so injected values override defaults
         first_code = next(cell for cell in notebook.cells if cell.cell_type == "code")
         assert "parameters" in first_code.metadata.get("tags", [])
+
+
+def test_make_notebooks_keeps_the_executed_notebooks_in_a_git_ignored_folder(tmp_path, tmp_path_factory, monkeypatch):
+    import re
+    import subprocess
+
+    makefile = (PROJECT_ROOT / "Makefile").read_text()
+    folder = re.search(r"^NOTEBOOK_OUT \?= (\S+)$", makefile, re.M).group(1)
+    assert f'{NOTEBOOK_OUT_VARIABLE}="$(abspath $(NOTEBOOK_OUT))"' in makefile and "ls -1" in makefile
+    ignored = subprocess.run(["git", "check-ignore", "-q", f"{folder}/01_chalearn_isogd.ipynb"], cwd=PROJECT_ROOT)
+    assert ignored.returncode == 0, f"{folder}/ must be git-ignored"
+    monkeypatch.setenv(NOTEBOOK_OUT_VARIABLE, str(tmp_path / "executed"))
+    assert _executed_root(tmp_path_factory) == tmp_path / "executed" and (tmp_path / "executed").is_dir()
+    monkeypatch.delenv(NOTEBOOK_OUT_VARIABLE)
+    assert PROJECT_ROOT not in _executed_root(tmp_path_factory).parents  # plain pytest: a temporary folder
 
 
 def test_stored_notebooks_match_the_build_script(tmp_path):

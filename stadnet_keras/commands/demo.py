@@ -32,7 +32,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--size", type=int, default=None,
                         help="hand crop side (default: the demo preset's prepare.crop_size, 75, which keeps the CPU demo short)")
     parser.add_argument("--static-epochs", type=int, default=None,
-                        help="epochs of the static detector (default: the demo preset's static_detector.epochs, 4)")
+                        help="epochs of the static detector (default: the demo preset's static_detector.epochs, 1)")
     parser.add_argument("--quick", action="store_true", help="a smaller, faster demo (for tests)")
     parser.add_argument("--dry-run", action="store_true", help="print the commands without running them")
 
@@ -49,8 +49,7 @@ def demo_plan(args):
     if args.quick or args.static_epochs is not None:
         settings.append(f"static_detector.epochs={1 if args.quick else args.static_epochs}")
     return plan(args.out, config="demo", settings=settings, synth=synth, data_format="manifest",
-                train_settings=QUICK_TRAINING if args.quick else (), dataset="custom", predict_clip=True,
-                progress=False)
+                train_settings=QUICK_TRAINING if args.quick else (), dataset="custom", predict_clip=True)
 
 
 def run(args) -> int:
@@ -87,4 +86,20 @@ def run(args) -> int:
         top1 = metrics.get("top1", metrics.get("top1_accuracy"))
         print(f"   test top-1 accuracy {top1} on {len(classes)} synthetic classes (chance {1 / len(classes):.2f});"
               " synthetic figures are a smoke test, not a reproduction of the paper")
+    print("   " + overlay_note(layout))
     return 0
+
+
+def overlay_note(layout) -> str:
+    """Which clip the overlay shows and why, with its true and predicted labels."""
+    import json
+
+    prediction = json.loads(layout.prediction.read_text())
+    clip = Path(prediction["video"])
+    top = prediction["dynamic"][0]
+    verdict = ""
+    if prediction.get("true_label") is not None:
+        verdict = f", true {prediction['true_label']} ({'right' if prediction['correct'] else 'wrong'})"
+    return (f"overlay clip {clip.relative_to(layout.synth) if clip.is_relative_to(layout.synth) else clip}: the first "
+            f"clip of the test list, fixed before training (not picked by its result); predicted {top['label']} "
+            f"({top['probability']:.2f}){verdict}")

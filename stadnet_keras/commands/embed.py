@@ -44,8 +44,9 @@ def run(args) -> int:
     crop_size = features_crop_size(args.features)
     detector = keras.saving.load_model(str(args.detector), safe_mode=True)
     check_crop_size(crop_size, str(args.features), int(detector.input_shape[1]), f"the detector {args.detector}",
-                    f"train a detector on these crops (`stadnet train-static {args.features} --out DIR` takes "
-                    f"the file's size) or prepare the features again with --size {int(detector.input_shape[1])}")
+                    f"train a detector for these crops (`stadnet train-static PHOTOS/ --out DIR --input-size {crop_size}`; "
+                    f"`stadnet train-static {args.features} --out DIR` takes the file's size) or prepare the features "
+                    f"again with `stadnet prepare ... --size {int(detector.input_shape[1])}`")
     result = embed_features(
         args.features,
         detector,

@@ -11,10 +11,14 @@ from __future__ import annotations
 import argparse
 
 
+#: :data:`stadnet_keras.metrics.PAPER_THRESHOLD` as the help text shows it (``--help`` stays free of scikit-learn)
+PAPER_THRESHOLD_TEXT = "0.65"
+
+
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``stadnet evaluate``."""
+    from stadnet_keras.commands.options import add_pose_format_option
     from stadnet_keras.evaluation.tables import DATASETS
-    from stadnet_keras.metrics import PAPER_THRESHOLD
 
     parser.add_argument("--run", required=True, metavar="RUN", help="training run directory (head.keras, data.json, ...)")
     parser.add_argument("--embeddings", metavar="EMB.h5", default=None, help="embeddings file (default: the one in RUN/data.json)")
@@ -23,14 +27,17 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", choices=DATASETS, default=None,
                         help="which paper table to compare with (default: from the run's config, else custom)")
     parser.add_argument("--batch-size", type=int, default=64, help="videos per prediction batch (default: 64)")
-    parser.add_argument("--threshold", type=float, default=PAPER_THRESHOLD,
-                        help=f"threshold of the thresholded exact-match score (default: {PAPER_THRESHOLD})")
+    parser.add_argument("--threshold", type=float, default=None,  # metrics.PAPER_THRESHOLD: importing it loads scikit-learn
+                        help=f"threshold of the thresholded exact-match score (default: {PAPER_THRESHOLD_TEXT}, the "
+                             "released evaluation script's)")
     parser.add_argument("--timing-repeats", type=int, default=20,
                         help="timed batch-1 head predictions for the per-video time (0: skip; default: 20)")
     parser.add_argument("--videos", nargs="+", default=None, metavar="VIDEO",
                         help="also time the whole pipeline (pose, depth, crops, CNN, head) on these videos")
     parser.add_argument("--pose-root", default=None,
-                        help="with --videos: OpenPose JSON root, <pose-root>/<video stem>/ (else MediaPipe runs)")
+                        help="with --videos: pose root, <pose-root>/<video stem>/ (OpenPose JSON) or <video stem>.json / "
+                             ".pose of another tool (else MediaPipe runs)")
+    add_pose_format_option(parser)
 
 
 def run(args) -> int:
@@ -38,6 +45,9 @@ def run(args) -> int:
     from stadnet_keras.evaluation.evaluate import evaluate_run
     from stadnet_keras.evaluation.tables import format_percent
 
+    from stadnet_keras.metrics import PAPER_THRESHOLD
+
+    threshold = PAPER_THRESHOLD if args.threshold is None else args.threshold
     if args.timing_repeats < 0:
         raise ValueError(f"--timing-repeats must be >= 0. Received: {args.timing_repeats}")
     end_to_end = None
@@ -50,11 +60,11 @@ def run(args) -> int:
 
         def end_to_end(video):
             pose_dir = Path(args.pose_root) / Path(video).stem if args.pose_root else None
-            return recognizer.predict_video(video, pose_dir=pose_dir)
+            return recognizer.predict_video(video, pose_dir=pose_dir, pose_format=args.pose_format)
 
     report = evaluate_run(
         args.run, embeddings=args.embeddings, split=args.split, out=args.out, dataset=args.dataset,
-        batch_size=args.batch_size, threshold=args.threshold, timing_repeats=args.timing_repeats,
+        batch_size=args.batch_size, threshold=threshold, timing_repeats=args.timing_repeats,
         end_to_end=end_to_end, end_to_end_videos=args.videos,
     )
     print(

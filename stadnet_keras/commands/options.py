@@ -16,6 +16,19 @@ from pathlib import Path
 
 from stadnet_keras.config import PRESETS
 
+#: ``--progress`` of the commands that run Keras ``fit`` (``train-static``, ``train``) -> Keras
+#: verbosity (``auto``: a bar per batch in a terminal, one line per epoch otherwise); the
+#: same table as :data:`stadnet_keras.training.progress.PROGRESS_CHOICES`, which needs Keras
+PROGRESS_CHOICES = {"auto": "auto", "bar": 1, "epoch": 2, "none": 0}
+
+
+def add_progress_option(parser: argparse.ArgumentParser, config_key: str | None = None) -> None:
+    """``--progress auto|bar|epoch|none``: what Keras ``fit`` prints (``config_key``: the config value it overrides)."""
+    default = f"{config_key}, auto" if config_key else "auto"
+    parser.add_argument("--progress", choices=tuple(PROGRESS_CHOICES), default=None if config_key else "auto",
+                        help=f"Keras progress: bar (per batch), epoch (one line per epoch), none (default: {default}: "
+                             "bar in a terminal, epoch in a log)")
+
 
 def add_config_options(parser: argparse.ArgumentParser, config_help: str | None = None) -> None:
     """Add ``--config`` and ``--set`` (stored as ``args.config`` and ``args.overrides``)."""
@@ -38,6 +51,28 @@ def add_pose_format_option(parser: argparse.ArgumentParser) -> None:
         "--pose-format", default="auto", choices=FORMAT_CHOICES,
         help="openpose (JSON per frame), mmpose (COCO-WholeBody JSON), mediapipe-json (landmark lists), "
              "pose-format (.pose file); default auto: recognised from the files",
+    )
+
+
+def person_choice(text: str):
+    """``--person``: ``center``, ``largest``, ``left``, ``right``, an index (rank from the image's left) or ``none``."""
+    if str(text).strip().lower() == "none":
+        return None
+    from stadnet_keras.pose.tracking import check_person
+
+    try:
+        return check_person(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def add_person_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--person`` (stored as ``args.person``): whom to follow when several people are in view."""
+    parser.add_argument(
+        "--person", type=person_choice, default="center", metavar="center|largest|left|right|INDEX|none",
+        help="the person followed when several are in view: the most central large upper body (center, default), "
+             "the largest, the leftmost or rightmost in the image, or the INDEX-th from the image's left (0-based); "
+             "MediaPipe runs on a region around that person (none: full-frame MediaPipe, no choice)",
     )
 
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from stadnet_keras.commands.options import (
     add_config_options,
+    add_person_option,
     add_pose_format_option,
     check_run_crop_size,
     depth_estimators,
@@ -40,23 +41,55 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="pose backend when --pose-dir is not given (default: prepare.backend, mediapipe)")
     parser.add_argument("--depth-weights", default=None,
                         help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
-    parser.add_argument("--output", default=None, help="also write the JSON to this file")
+    parser.add_argument("--output", default=None, help="write the JSON to this file instead of stdout")
+    truth = parser.add_argument_group("the clip's true label (optional: recorded as true_label / correct, drawn on the overlay)")
+    truth.add_argument("--true-label", default=None, metavar="NAME", help="the clip's class name")
+    truth.add_argument("--labels-from", default=None, metavar="CSV",
+                       help="a manifest CSV (video,label,...) listing this video: its label is the true label")
     parser.add_argument("--no-static", action="store_true", help="leave the per-frame static gestures out of the JSON")
+    add_person_option(parser)
     add_config_options(parser)
 
 
+def label_from_manifest(manifest, video) -> str | None:
+    """The label a manifest CSV gives ``video`` (matched by absolute path); None without a manifest.
+
+    Raises:
+        ValueError: the manifest does not list the video, or lists it without a label.
+    """
+    if manifest is None:
+        return None
+    import os
+
+    from stadnet_keras.data.manifest import load_manifest
+
+    records, _ = load_manifest(manifest, unknown_labels="keep")
+    wanted = Path(os.path.abspath(video))
+    for record in records:
+        if record.path == wanted:
+            if not record.label_name:
+                raise ValueError(f"{manifest}: {video} has no label there; pass --true-label NAME. Received: an empty label")
+            return record.label_name
+    raise ValueError(f"{manifest}: does not list {video} (paths are compared after resolving); pass --true-label NAME "
+                     f"instead. Received: {len(records)} other videos")
+
+
 def run(args) -> int:
-    """Runs ``stadnet predict``; prints the JSON on stdout."""
+    """Runs ``stadnet predict``; prints the JSON on stdout (or writes it to ``--output``)."""
     from stadnet_keras.inference import Recognizer
 
     config = load_command_config(args)
     if not Path(args.video).exists():
         raise ValueError(f"{args.video}: video file not found. Received: a path that does not exist")
     recognizer = Recognizer.from_run(args.run, backend=given_or(args.backend, config.prepare.backend),
-                                     depth_estimators=depth_estimators(args, config))
+                                     depth_estimators=depth_estimators(args, config), person=args.person)
     check_run_crop_size(args, config, recognizer.image_size, args.run)
+    true_label = args.true_label if args.true_label is not None else label_from_manifest(args.labels_from, args.video)
+    if true_label is not None and true_label not in recognizer.class_names:
+        raise ValueError(f"--true-label {true_label!r} is not a class of {args.run} ({', '.join(recognizer.class_names[:10])}"
+                         f"{' ...' if len(recognizer.class_names) > 10 else ''}); give one of them. Received: {true_label!r}")
     result = recognizer.predict_video(args.video, pose_dir=args.pose_dir, top_k=args.top_k, render=args.render,
-                                      pose_format=args.pose_format)
+                                      pose_format=args.pose_format, true_label=true_label)
     if args.no_static:
         result.pop("static")
     text = json.dumps(result, indent=2)
@@ -64,8 +97,11 @@ def run(args) -> int:
         from stadnet_keras.io import atomic_write_text
 
         atomic_write_text(args.output, text + "\n")
-    sys.stdout.write(text + "\n")
+    else:
+        sys.stdout.write(text + "\n")
     top = result["dynamic"][0]
-    print(f"{Path(args.video).name}: {top['label']} ({top['probability']:.3f})"
+    truth = "" if true_label is None else f", true {true_label}: {'right' if result['correct'] else 'wrong'}"
+    print(f"{Path(args.video).name}: {top['label']} ({top['probability']:.3f}){truth}"
+          + (f"; JSON written to {args.output}" if args.output else "")
           + (f"; overlay written to {result['render']}" if result.get("render") else ""), file=sys.stderr)
     return 0

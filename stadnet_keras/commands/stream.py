@@ -12,7 +12,10 @@ results written as soon as they come out:
 - ``--render OUT.webm``: an overlay video (skeleton, hand boxes, static labels, the current /
   last dynamic gesture), written frame by frame;
 - at the end (end of the file, or Ctrl-C on a camera), the latency summary: per-frame
-  processing time and end-of-gesture-to-report delay.
+  processing time and end-of-gesture-to-report delay;
+- while it runs, a frame counter with the current processing rate on stderr
+  (:class:`FrameCounter`: one updating line in a terminal, a line every 10 s in a log;
+  ``--no-progress`` turns it off).
 
 The pose backend and the depth weights come from the pipeline config (``prepare.backend``,
 ``depth.weights``; ``--config``, ``--set``) unless given as options; with ``--config`` /
@@ -44,6 +47,7 @@ from pathlib import Path
 
 from stadnet_keras.commands.options import (
     add_config_options,
+    add_person_option,
     add_pose_format_option,
     check_run_crop_size,
     depth_estimators,
@@ -82,10 +86,12 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth-weights", default=None,
                         help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
     parser.add_argument("--no-frames", action="store_true", help="leave the per-frame records out of the JSONL")
+    parser.add_argument("--no-progress", action="store_true", help="no frame counter on stderr")
     group = parser.add_argument_group("gesture spotting (frame counts for 10 fps, scaled to the source's rate unless given)")
     for name, kind, text in SPOTTING_OPTIONS:
         group.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None,
                            help=f"{text} (default {getattr(defaults, name)})")
+    add_person_option(parser)
     add_config_options(parser)
 
 
@@ -134,6 +140,16 @@ def _source_fps(capture, override, is_camera: bool) -> float:
     return fps if 0 < fps <= 1000 else 30.0
 
 
+def _frame_count(capture, max_frames):
+    """Frames the file will give (its frame count, capped by ``--max-frames``); None when unknown."""
+    import cv2
+
+    count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    if count <= 0:
+        return max_frames
+    return min(count, max_frames) if max_frames else count
+
+
 def _read_first(capture, name: str):
     import cv2
 
@@ -155,12 +171,13 @@ def _frames(capture, first, max_frames):
         frame = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB) if ok else None
 
 
-def _openpose_keypoints(pose_dir, fps, width, height, pose_format="auto"):
+def _openpose_keypoints(pose_dir, fps, width, height, pose_format="auto", person="center"):
     from stadnet_keras.pose.formats import read_pose
 
     if not Path(pose_dir).exists():
         raise ValueError(f"{pose_dir}: --pose-dir must be this video's pose (a folder or a file). Received: no such path")
-    sequence = read_pose(pose_dir, format=pose_format, fps=fps, width=width, height=height)
+    sequence = read_pose(pose_dir, format=pose_format, fps=fps, width=width, height=height,
+                         choose="center" if person is None else person)
     if sequence.height and sequence.height != height:
         raise ValueError(f"{pose_dir}: the pose is for frames of {sequence.height} rows, the video has {height}. Received: {sequence.height}")
     return [
@@ -170,6 +187,81 @@ def _openpose_keypoints(pose_dir, fps, width, height, pose_format="auto"):
 
 
 # --------------------------------------------------------------------------- outputs
+class FrameCounter:
+    """``stream: frame 120/900 (13 %), 14.2 fps`` on stderr while frames are processed.
+
+    In a terminal the line is rewritten in place at most every ``interval`` seconds (and
+    cleared before other output, :meth:`clear`); in a log a full line is written every
+    ``log_interval`` seconds. The rate is that of the last ``window`` frames.
+
+    Args:
+        total: frames in the file (``None`` or 0: unknown, e.g. a camera).
+        stream: where the line goes (default ``sys.stderr``).
+        interval, log_interval: seconds between updates in a terminal / in a log.
+        window: frames the current rate is measured over.
+        clock: time source (``time.perf_counter``).
+    """
+
+    def __init__(self, total=None, stream=None, interval: float = 0.5, log_interval: float = 10.0, window: int = 30,
+                 clock=None):
+        import collections
+        import time
+
+        self.total = int(total) if total and total > 0 else None
+        self.stream = stream if stream is not None else sys.stderr
+        self.terminal = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval = interval if self.terminal else log_interval
+        self.clock = clock or time.perf_counter
+        self.times = collections.deque(maxlen=max(2, int(window)))
+        self.frames = 0
+        self.shown_at = None
+        self.on_screen = False
+
+    def fps(self) -> float:
+        """Frames per second over the last ``window`` frames (0 before two frames)."""
+        if len(self.times) < 2 or self.times[-1] <= self.times[0]:
+            return 0.0
+        return (len(self.times) - 1) / (self.times[-1] - self.times[0])
+
+    def text(self) -> str:
+        where = f"frame {self.frames}" + (f"/{self.total} ({100 * self.frames / self.total:.0f} %)" if self.total else "")
+        return f"stream: {where}, {self.fps():.1f} fps"
+
+    def update(self, frames: int = 1) -> None:
+        """Count ``frames`` processed frames; show the line when it is due."""
+        now = self.clock()
+        for _ in range(int(frames)):
+            self.times.append(now)
+        self.frames += int(frames)
+        if self.shown_at is None:
+            self.shown_at = now
+        elif now - self.shown_at >= self.interval:
+            self.show(now)
+
+    def show(self, now=None) -> None:
+        self.shown_at = self.clock() if now is None else now
+        if self.terminal:
+            self.stream.write("\r\033[K" + self.text())
+            self.on_screen = True
+        else:
+            self.stream.write(self.text() + "\n")
+        self.stream.flush()
+
+    def clear(self) -> None:
+        """Erase the terminal line (before printing something else)."""
+        if self.on_screen:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+            self.on_screen = False
+
+    def close(self) -> None:
+        """The final count, on its own line."""
+        if self.frames:
+            self.clear()
+            self.stream.write(self.text() + " (end)\n")
+            self.stream.flush()
+
+
 class _AtomicText:
     """A text file written line by line to ``OUT.partial`` and moved to ``OUT`` on close."""
 
@@ -252,12 +344,13 @@ def run(args) -> int:
         fps = _source_fps(capture, args.fps, is_camera)
         first = _read_first(capture, name)
         height, width = first.shape[:2]
-        keypoints = _openpose_keypoints(args.pose_dir, fps, width, height, args.pose_format) if args.pose_dir else None
+        keypoints = (_openpose_keypoints(args.pose_dir, fps, width, height, args.pose_format, args.person)
+                     if args.pose_dir else None)
         spotting = spotting_from_args(args, fps)
         recognizer = StreamRecognizer.from_run(
             args.run, fps=fps, frame_height=height, spotting=spotting,
             backend=None if keypoints is not None else backend_name, depth_estimators=depth_estimators(args, config),
-            top_k=args.top_k, keep_images=args.render is not None,
+            top_k=args.top_k, keep_images=args.render is not None, person=args.person,
         )
         check_run_crop_size(args, config, recognizer.image_size, args.run)
         print(f"stream: {name}, {width}x{height} at {fps:g} fps, pose from "
@@ -266,8 +359,13 @@ def run(args) -> int:
         jsonl = _AtomicText(args.jsonl) if args.jsonl else None
         sink = VideoWriter(args.render, fps) if args.render else None
         state = {"last": None}
+        counter = None if args.no_progress else FrameCounter(None if is_camera else _frame_count(capture, args.max_frames))
 
         def emit(results, events):
+            if counter is not None:
+                if events:
+                    counter.clear()
+                counter.update(len(results))
             for event in events:
                 print(_event_line(event, fps), flush=True)
             for result in results:
@@ -296,6 +394,8 @@ def run(args) -> int:
         except KeyboardInterrupt:  # the normal way to stop a camera
             interrupted = True
         emit(*recognizer.finish())
+        if counter is not None:
+            counter.close()
         finished = True
     finally:
         capture.release()

@@ -4,6 +4,12 @@ The schedule and the run directory are :func:`stadnet_keras.training.trainer.tra
 The whole resolved config (every section, ``prepare`` and ``static_detector``
 included) is saved as ``RUN/config.yaml``.
 
+The static detector the embeddings came from (the ``detector`` attribute ``stadnet embed``
+writes) is recorded and copied into the run as ``RUN/static_detector.keras`` unless
+``data.static_detector`` names another, so ``stadnet predict --run RUN`` finds it.
+Progress: each stage's name, epochs and unlocked layers as it starts, then Keras' bar per
+batch in a terminal or one line per epoch in a log (``--progress``).
+
 Example:
 ```
 stadnet train --config demo --run runs/demo --embeddings embeddings.h5
@@ -18,7 +24,7 @@ import argparse
 import shlex
 from pathlib import Path
 
-from stadnet_keras.commands.options import add_config_options
+from stadnet_keras.commands.options import PROGRESS_CHOICES, add_config_options, add_progress_option
 from stadnet_keras.config import PRESETS
 
 
@@ -27,6 +33,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--run", required=True, help="run directory (config, logs, checkpoints, final head)")
     parser.add_argument("--resume", action="store_true", help="continue the run in --run from its last checkpoint")
     parser.add_argument("--embeddings", nargs="+", default=None, metavar="EMB.h5", help="embeddings HDF5 file(s)")
+    add_progress_option(parser, "training.verbose")
     add_config_options(parser, f"preset ({', '.join(PRESETS)}) or YAML file; with --resume, default: RUN/config.yaml")
 
 
@@ -45,6 +52,36 @@ def command_line(args) -> str:
     return " ".join(parts)
 
 
+def _attribute_text(value) -> str | None:
+    if isinstance(value, bytes):
+        value = value.decode()
+    return str(value) if value else None
+
+
+def embeddings_provenance(embeddings) -> tuple[str | None, str | None]:
+    """``(detector, source features)`` recorded by ``stadnet embed`` in the first embeddings file.
+
+    The detector is ``None`` when the file does not name one or it no longer exists (the
+    run then has no detector unless ``data.static_detector`` is set).
+    """
+    import h5py
+
+    paths = [embeddings] if isinstance(embeddings, (str, Path)) else list(embeddings or [])
+    if not paths or not Path(paths[0]).is_file():
+        return None, None
+    try:
+        with h5py.File(paths[0], "r") as handle:
+            detector, features = handle.attrs.get("detector"), handle.attrs.get("source_features")
+    except OSError:
+        return None, None  # not an HDF5 file: the trainer says so
+    detector, features = _attribute_text(detector), _attribute_text(features)
+    if detector and not Path(detector).is_file():
+        print(f"train: the embeddings name the detector {detector}, which no longer exists; `stadnet predict --run` "
+              "will need --set data.static_detector=PATH here", flush=True)
+        detector = None
+    return detector, features
+
+
 def run(args) -> int:
     """Runs ``stadnet train``; returns the exit status."""
     from stadnet_keras.config import load_config
@@ -59,6 +96,14 @@ def run(args) -> int:
         if not config_source.exists():
             raise ValueError(f"{config_source}: no saved config to resume from. Received: --run {run_dir}")
     config = load_config(str(config_source), args.overrides)
+    if args.progress is not None:
+        config.training.verbose = PROGRESS_CHOICES[args.progress]
+    if not config.data.static_detector:
+        detector, features = embeddings_provenance(args.embeddings or config.data.embeddings)
+        if detector is not None:
+            config.data.static_detector = detector
+            config.data.features = config.data.features or features
+            print(f"train: static detector of the embeddings: {detector} (copied into {run_dir})", flush=True)
     result = train(config, run_dir, resume=args.resume, embeddings=args.embeddings, command=command_line(args))
     last = result["history"][-1] if result["history"] else {}
     print(

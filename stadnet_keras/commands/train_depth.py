@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from stadnet_keras.commands.options import add_progress_option
+
 
 def _widths(text: str) -> tuple:
     try:
@@ -41,6 +43,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--layout", choices=("paper", "released"), default="paper", help="97-d layout of x_n")
     parser.add_argument("--max-minutes", type=float, default=None, help="wall-clock budget per estimator")
     parser.add_argument("--overwrite", action="store_true", help="retrain estimators already in --out")
+    add_progress_option(parser)
 
 
 def command_line(args) -> str:
@@ -61,12 +64,14 @@ def command_line(args) -> str:
 def run(args) -> int:
     """Runs ``stadnet train-depth``; returns the exit status."""
     from stadnet_keras.depth.train import train_depth_estimators
+    from stadnet_keras.training.progress import keras_verbosity
 
     document = train_depth_estimators(
         args.out, pairs=args.pairs, synthetic=args.synthetic, seed=args.seed, epochs=args.epochs,
         batch_size=args.batch_size, hidden_units=args.hidden_units, dropout=args.dropout,
         learning_rate=args.learning_rate, patience=args.patience, layout=args.layout,
         max_minutes=args.max_minutes, overwrite=args.overwrite, command=command_line(args),
+        verbose=keras_verbosity(args.progress),
     )
     for name, result in document["estimators"].items():
         print(f"{name}: RMSE {result['rmse_cm']:.1f} cm, MSE {result['mse_m2']:.3e} m^2 "

@@ -12,6 +12,13 @@ never a silent resize); with an image folder, ``static_detector.input_size`` or 
 initial detector (e.g. ImageNet weights, untrained top layers) without training; DATA may
 then be left out.
 
+Nothing is downloaded unless asked: the default ``--weights none`` trains Inception V3
+from scratch; ``--weights imagenet`` needs Keras' one-time download of the ImageNet
+weights (offline, a one-line error says how to pass the local file instead).
+
+Progress: a line stating the crops, epochs and steps, then Keras' per-batch bar in a
+terminal or one line per epoch in a log (``--progress`` to choose).
+
 Example:
     ``stadnet train-static features.h5 --out static/ --config demo``
     ``stadnet train-static hand_photos/ --out static/ --weights imagenet --input-size 224``
@@ -24,6 +31,7 @@ from pathlib import Path
 
 from stadnet_keras.commands.options import (
     add_config_options,
+    add_progress_option,
     check_crop_size,
     features_crop_size,
     given_or,
@@ -39,8 +47,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--input-size", type=int, default=None,
                         help="crop side in pixels, >= 75 (default: static_detector.input_size, else the features "
                              "file's crop size, else prepare.crop_size)")
-    parser.add_argument("--weights", default=None, metavar="imagenet|none|PATH",
-                        help="initial weights (default: static_detector.weights, imagenet, downloaded by Keras on first use)")
+    parser.add_argument("--weights", default=None, metavar="none|imagenet|PATH",
+                        help="initial weights: none (from scratch), imagenet (downloaded by Keras once) or a weights "
+                             "file (default: static_detector.weights, none)")
     parser.add_argument("--epochs", type=int, default=None,
                         help="training epochs; 0 saves the initial detector untrained (default: static_detector.epochs, 10)")
     parser.add_argument("--batch-size", type=int, default=None, help="crops per batch (default: static_detector.batch_size, 32)")
@@ -52,8 +61,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--flip", action="store_true", help="also mirror crops horizontally (off: left/right matters)")
     parser.add_argument("--no-augment", action="store_true", help="no augmentation")
     parser.add_argument("--max-rotation", type=float, default=15.0, help="rotation range in degrees (default: 15)")
-    parser.add_argument("--bn-recalibration-batches", type=int, default=50,
-                        help="batches over which BatchNorm statistics are re-estimated after training (0: off)")
+    parser.add_argument("--bn-recalibration-batches", type=int, default=None,
+                        help="batches over which BatchNorm statistics are re-estimated after training (0: off; "
+                             "default: static_detector.bn_recalibration_batches, 50)")
+    parser.add_argument("--frame-stride", type=int, default=None, metavar="K",
+                        help="features file: train on the crops of every K-th frame (neighbouring frames are near "
+                             "copies; the reported validation keeps all; default: static_detector.frame_stride, 1)")
+    add_progress_option(parser)
     parser.add_argument("--run-eagerly", action="store_true",
                         help="no graph tracing (quicker for a few tiny steps, slower for real training; "
                              "default: static_detector.run_eagerly)")
@@ -86,11 +100,12 @@ def input_size(args, config) -> int:
 def save_initial_detector(out: Path, size: int, weights) -> Path:
     """``OUT/static_detector.keras``: Inception V3 with ``weights`` and untrained top layers."""
     from stadnet_keras.io import atomic_path
-    from stadnet_keras.models.static_detector import build_static_detector
+    from stadnet_keras.training.static import build_detector
 
     path = Path(out) / "static_detector.keras"
+    detector = build_detector(int(size), weights=weights)
     with atomic_path(path) as temporary:
-        build_static_detector(input_size=int(size), weights=weights).save(str(temporary))
+        detector.save(str(temporary))
     return path
 
 
@@ -127,9 +142,10 @@ def run(args) -> int:
         augment=not args.no_augment,
         flip=args.flip,
         max_rotation=args.max_rotation,
-        verbose=2,
+        verbose=args.progress,
         run_eagerly=args.run_eagerly or settings.run_eagerly,
-        bn_recalibration_batches=args.bn_recalibration_batches,
+        bn_recalibration_batches=given_or(args.bn_recalibration_batches, settings.bn_recalibration_batches),
+        frame_stride=given_or(args.frame_stride, settings.frame_stride),
     )
     print(
         f"{metrics['evaluated_on']} accuracy {metrics['accuracy']:.1%} on {metrics['num_evaluated']} crops "

@@ -21,6 +21,8 @@ static_detector:            # `stadnet train-static` and `stadnet embed`
   learning_rate: 1.0e-4     # ours
   run_eagerly: false        # debugging only
   embed_batch_size: 64      # ours: frames per detector call in `stadnet embed`
+  frame_stride: 1           # train on every k-th frame's crops (1: all)
+  bn_recalibration_batches: 50   # batches re-estimating the BatchNorm statistics after training
 depth:
   weights: null             # null = the shipped weights/depth (trained on generated poses, weights/depth/README.md)
 data:
@@ -72,4 +74,4 @@ training:
     export: best             # RUN/head.keras = the best validation checkpoint (last: final epoch)
   jit_compile: null          # XLA for the train step; null = Keras "auto"
   run_eagerly: false         # debugging only
-  verbose: 2
+  verbose: auto             # Keras progress: a bar per batch in a terminal, one line per epoch in a log

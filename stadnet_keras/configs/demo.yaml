@@ -12,11 +12,13 @@ prepare:
 static_detector:
   input_size: null          # null = prepare.crop_size
   weights: none             # ours: from scratch on the synthetic crops (no download)
-  epochs: 4                 # ours: 6 gave no better end result and 1.5 min more
-  batch_size: 32
-  learning_rate: 1.0e-4
+  epochs: 1                 # ours: one pass at lr 1e-3 over every 2nd frame (69 steps, 81 % on held-out crops)
+  batch_size: 32            #   keeps the CPU demo short; 4 epochs at 1e-4 over every frame (552 steps, 85 %) took
+  learning_rate: 1.0e-3     #   430 s of a 607 s demo for the same end result
   run_eagerly: false
   embed_batch_size: 64
+  frame_stride: 2           # ours: neighbouring frames at 10 fps are near copies
+  bn_recalibration_batches: 20   # ours: 640 crops are enough for the BatchNorm statistics
 depth:
   weights: null             # null = the shipped weights/depth
 data:
@@ -68,4 +70,4 @@ training:
     export: best             # RUN/head.keras = the best validation checkpoint (last: final epoch)
   jit_compile: null          # XLA for the train step; null = Keras "auto"
   run_eagerly: false         # debugging only
-  verbose: 2
+  verbose: auto             # Keras progress: a bar per batch in a terminal, one line per epoch in a log

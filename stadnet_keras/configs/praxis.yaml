@@ -23,6 +23,8 @@ static_detector:
   learning_rate: 1.0e-4     # ours
   run_eagerly: false
   embed_batch_size: 64      # ours
+  frame_stride: 1           # train on every k-th frame's crops (1: all)
+  bn_recalibration_batches: 50   # batches re-estimating the BatchNorm statistics after training
 depth:
   weights: null             # null = the shipped weights/depth
 data:
@@ -74,4 +76,4 @@ training:
     export: best             # RUN/head.keras = the best validation checkpoint (last: final epoch)
   jit_compile: null          # XLA for the train step; null = Keras "auto"
   run_eagerly: false         # debugging only
-  verbose: 2
+  verbose: auto             # Keras progress: a bar per batch in a terminal, one line per epoch in a log

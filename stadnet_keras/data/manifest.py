@@ -18,11 +18,22 @@ explicit ``class_names`` order that order is used. Other columns, missing requir
 columns, empty video fields, duplicates and (by default) labels outside an explicit
 class list raise ``ValueError`` naming the file and line.
 
-Folder layout: ``root/<label>/<clip>.<ext>`` (split ``train``), or
-``root/<split>/<label>/<clip>.<ext>`` when every sub-folder of ``root`` is a split name
+Folder layout: ``root/<label>/<clip>.<ext>``, ``root/<label>/<subject>/<clip>.<ext>``
+(one folder per subject inside a label folder: the folder name is the clip's subject),
+or ``root/<split>/<label>/...`` when every sub-folder of ``root`` is a split name
 (``train``, ``valid``, ``test``; ``val`` / ``validation`` are read as ``valid``).
-:func:`load_folder_dataset` turns it into records and, with ``manifest=``, writes the
-equivalent manifest.
+``subject_pattern`` (a regular expression searched in the clip's file name, its group
+``subject`` or else its first group) gives subjects from file names such as
+``s03_wave_2.mp4``. :func:`load_folder_dataset` turns the layout into records and, with
+``manifest=``, writes the equivalent manifest.
+
+**Splits of own gestures.** A folder without split folders, or a manifest whose rows give
+no split, has no held-out data, so ``stadnet evaluate`` would have nothing to test on.
+:func:`load_custom_records` (what ``stadnet prepare --folder`` / ``--manifest`` call) then
+draws train / valid / test splits with :func:`stadnet_keras.data.records.assign_splits`:
+by subject when every clip has one (no person on both sides), else a seeded fraction of
+each class (``--split-by``, ``--holdout VALID,TEST``, ``--split-seed``), and writes them
+into the folder's manifest so the split is visible and reproducible.
 """
 
 from __future__ import annotations
@@ -30,10 +41,11 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 from pathlib import Path
 from typing import Sequence
 
-from stadnet_keras.data.records import VIDEO_SUFFIXES, VideoRecord, check_unique
+from stadnet_keras.data.records import DEFAULT_HOLDOUT, VIDEO_SUFFIXES, VideoRecord, assign_splits, check_unique
 from stadnet_keras.io import atomic_write_text
 
 COLUMNS = ("video", "label", "split", "subject", "pose_dir")
@@ -91,7 +103,8 @@ def load_manifest(
         path: the CSV file.
         class_names: explicit class order (index = label); ``None`` sorts the names found.
         root: folder the relative paths start from (default: the manifest's folder).
-        default_split: split of rows with no (or an empty) ``split`` value.
+        default_split: split of rows with no (or an empty) ``split`` value (``""`` marks
+            them unsplit, for :func:`load_custom_records`).
         unknown_labels: with an explicit ``class_names``, a label outside it is an error
             (``"error"``) or kept as ``label=-1`` with ``label_name`` set (``"keep"``;
             ``stadnet prepare`` then lists it in ``failures.csv``).
@@ -199,8 +212,27 @@ def write_manifest(records: Sequence[VideoRecord], class_names: Sequence[str], p
     return path
 
 
-def _clips(folder: Path, suffixes) -> list[Path]:
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in suffixes and not p.name.startswith("."))
+def _clips(folder: Path, suffixes) -> list[tuple[Path, str | None]]:
+    """``(clip, subject folder or None)`` of a label folder: its clips, then those of its sub-folders."""
+    def visible(path):
+        return not path.name.startswith(".")
+
+    def files(where):
+        return sorted(p for p in where.iterdir() if p.is_file() and p.suffix.lower() in suffixes and visible(p))
+
+    found = [(clip, None) for clip in files(folder)]
+    for subject in sorted(p for p in folder.iterdir() if p.is_dir() and visible(p)):
+        found.extend((clip, subject.name) for clip in files(subject))
+    return found
+
+
+def _subject_of(clip: Path, folder_subject: str | None, pattern) -> str | None:
+    if pattern is None:
+        return folder_subject
+    match = pattern.search(clip.name)
+    if match is None:
+        return folder_subject
+    return match.group("subject") if "subject" in pattern.groupindex else (match.group(1) if pattern.groups else match.group(0))
 
 
 def load_folder_dataset(
@@ -208,15 +240,23 @@ def load_folder_dataset(
     class_names: Sequence[str] | None = None,
     manifest=None,
     suffixes: Sequence[str] = VIDEO_SUFFIXES,
+    subject_pattern: str | None = None,
+    default_split: str = "train",
 ) -> tuple[list[VideoRecord], list[str]]:
     """Records of a folder-per-class layout (see the module docstring).
 
     Args:
-        root: ``root/<label>/<clip>`` or ``root/<split>/<label>/<clip>``.
+        root: ``root/<label>/<clip>``, ``root/<label>/<subject>/<clip>`` or
+            ``root/<split>/<label>/...``.
         class_names: explicit class order; default: the label folders, sorted. A label
             folder outside an explicit list raises ``ValueError``.
         manifest: when given, the equivalent manifest CSV is written there.
         suffixes: video file suffixes taken (lower case).
+        subject_pattern: regular expression giving a clip's subject from its file name
+            (group ``subject``, else the first group); clips it does not match keep their
+            subject folder's name, if any.
+        default_split: split of the clips of a layout without split folders (``""``
+            marks them unsplit, for :func:`load_custom_records`).
 
     Returns:
         ``(records, class_names)``; records in (split, class, file name) order.
@@ -231,17 +271,21 @@ def load_folder_dataset(
     if not subfolders:
         raise ValueError(f"{root}: expected one sub-folder per class holding video clips. Received: no sub-folders")
     suffixes = tuple(s.lower() for s in suffixes)
+    try:
+        pattern = re.compile(subject_pattern) if subject_pattern else None
+    except re.error as error:
+        raise ValueError(f"--subject-pattern is not a regular expression ({error}). Received: {subject_pattern!r}") from None
     if all(p.name.lower() in SPLIT_FOLDERS for p in subfolders):
         layout = [(SPLIT_FOLDERS[p.name.lower()], p) for p in subfolders]
     else:
-        layout = [("train", root)]
-    found: list[tuple[str, str, Path]] = []
+        layout = [(default_split, root)]
+    found: list[tuple[str, str, Path, str | None]] = []
     label_folders = set()
     for split, folder in layout:
         for label_folder in sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith(".")):
             label_folders.add(label_folder.name)
-            for clip in _clips(label_folder, suffixes):
-                found.append((split, label_folder.name, clip))
+            for clip, subject in _clips(label_folder, suffixes):
+                found.append((split, label_folder.name, clip, _subject_of(clip, subject, pattern)))
     if not found:
         raise ValueError(f"{root}: no video clips ({', '.join(suffixes)}) in the class folders. Received: 0 clips")
     if class_names is None:
@@ -253,14 +297,68 @@ def load_folder_dataset(
             raise ValueError(f"{root}: class folders {outside} are not in the given class list. Received: {list(class_names)[:10]}")
     index = {name: position for position, name in enumerate(class_names)}
     split_order = {"train": 0, "valid": 1, "test": 2}
-    found.sort(key=lambda item: (split_order.get(item[0], 3), item[0], index[item[1]], item[2].name))
+    found.sort(key=lambda item: (split_order.get(item[0], 3), item[0], index[item[1]], item[2].relative_to(root).as_posix()))
     records = [
         VideoRecord(
-            video=clip.relative_to(root).as_posix(), label=index[name], split=split, root=str(root), label_name=name
+            video=clip.relative_to(root).as_posix(), label=index[name], split=split, subject=subject, root=str(root),
+            label_name=name,
         )
-        for split, name, clip in found
+        for split, name, clip, subject in found
     ]
     check_unique(records, source=str(root))
     if manifest is not None:
         write_manifest(records, class_names, manifest)
     return records, list(class_names)
+
+
+def load_custom_records(
+    folder=None,
+    manifest=None,
+    class_names: Sequence[str] | None = None,
+    manifest_out=None,
+    split_by: str = "auto",
+    holdout=DEFAULT_HOLDOUT,
+    seed: int = 7,
+    subject_pattern: str | None = None,
+) -> tuple[list[VideoRecord], list[str], str]:
+    """Records of own gestures (a folder layout or a manifest), with train / valid / test splits.
+
+    Splits the source gives (split folders, a manifest's ``split`` column) are kept. When it
+    gives none, :func:`~stadnet_keras.data.records.assign_splits` draws them (module docs);
+    a manifest where only some rows name a split puts the others in ``train``.
+
+    Args:
+        folder: a folder layout (:func:`load_folder_dataset`), or
+        manifest: a manifest CSV (:func:`load_manifest`, unknown labels kept as ``-1``).
+        class_names: explicit class order (``None``: sorted names).
+        manifest_out: with ``folder``: where the equivalent manifest (splits included) is written.
+        split_by: ``auto``, ``subject``, ``clip`` or ``none`` (see ``assign_splits``).
+        holdout: ``(valid, test)`` fractions.
+        seed: seed of the split draw.
+        subject_pattern: with ``folder``: subjects from file names.
+
+    Returns:
+        ``(records, class_names, description of the splits)``.
+
+    Example:
+    >>> records, names, splits = load_custom_records(folder="my_gestures", manifest_out="f.manifest.csv")  # doctest: +SKIP
+    """
+    if (folder is None) == (manifest is None):
+        raise ValueError("load_custom_records: give folder or manifest. Received: "
+                         f"{'both' if folder is not None else 'neither'}")
+    if folder is not None:
+        records, names = load_folder_dataset(folder, class_names=class_names, subject_pattern=subject_pattern,
+                                             default_split="")
+    else:
+        records, names = load_manifest(manifest, class_names=class_names, unknown_labels="keep", default_split="")
+    unsplit = [record.split == "" for record in records]
+    if all(unsplit):
+        records, description = assign_splits(records, split_by, holdout, seed)
+    else:
+        records = [record.replace(split="train") if empty else record for record, empty in zip(records, unsplit)]
+        description = "as given by " + ("the split folders" if folder is not None else "the manifest's split column")
+        if any(unsplit):
+            description += f" ({sum(unsplit)} clip(s) without a split: train)"
+    if manifest_out is not None:
+        write_manifest(records, names, manifest_out)
+    return records, names, description

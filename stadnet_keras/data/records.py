@@ -121,8 +121,8 @@ def top_classes(labels, k: int) -> list[int]:
         new 0-based labels).
 
     Example:
-    >>> top_classes([0, 1, 1, 2, 2, 3, 3, 3], 2)
-    [2, 3]
+    >>> top_classes([0, 1, 1, 2, 2, 3, 3, 3], 2)  # 1 and 2 tie: the lower index wins
+    [1, 3]
     """
     counts = class_counts(labels)
     if k <= 0:
@@ -255,12 +255,156 @@ def check_unique(records: Iterable[VideoRecord], source: str = "records") -> Non
         seen[record.video_id] = record.video
 
 
+#: how :func:`assign_splits` splits records that come without splits
+SPLIT_METHODS = ("auto", "subject", "clip", "none")
+#: default ``(valid, test)`` fractions of :func:`assign_splits`
+DEFAULT_HOLDOUT = (0.2, 0.2)
+
+
+def parse_holdout(text) -> tuple[float, float]:
+    """``"0.2,0.2"`` (valid, test fractions) -> ``(0.2, 0.2)``, checked.
+
+    Raises:
+        ValueError: not two numbers in [0, 1) whose sum is below 1.
+
+    Example:
+    >>> parse_holdout("0.15,0.25")
+    (0.15, 0.25)
+    """
+    if isinstance(text, str):
+        parts = [part.strip() for part in text.split(",")]
+    else:
+        parts = list(text)
+    try:
+        valid, test = (float(part) for part in parts)
+    except (TypeError, ValueError):
+        raise ValueError(f"--holdout expects two fractions VALID,TEST such as 0.2,0.2. Received: {text!r}") from None
+    if not (0.0 <= valid < 1.0 and 0.0 <= test < 1.0 and valid + test < 1.0):
+        raise ValueError(f"--holdout fractions must be in [0, 1) with a sum below 1 (some clips must train). Received: {text!r}")
+    return valid, test
+
+
+def _holdout_counts(count: int, valid_fraction: float, test_fraction: float) -> tuple[int, int]:
+    """``(valid, test)`` items out of ``count``: rounded fractions, at least one each while
+    ``count`` allows it (test first), never all of them (one item always trains)."""
+    test = int(round(count * test_fraction))
+    valid = int(round(count * valid_fraction))
+    if test_fraction > 0 and count >= 2:
+        test = max(test, 1)
+    if valid_fraction > 0 and count - test >= 2:
+        valid = max(valid, 1)
+    while valid + test > max(count - 1, 0):
+        if valid:
+            valid -= 1
+        else:
+            test -= 1
+    return valid, test
+
+
+def split_method(records: Sequence[VideoRecord], method: str = "auto", holdout=DEFAULT_HOLDOUT) -> str:
+    """The method :func:`assign_splits` uses: ``subject`` when every labelled record names a
+    subject and there are enough subjects for each non-empty split, else ``clip`` (``auto``).
+
+    Raises:
+        ValueError: an unknown method.
+    """
+    if method not in SPLIT_METHODS:
+        raise ValueError(f"--split-by must be one of {', '.join(SPLIT_METHODS)}. Received: {method!r}")
+    if method != "auto":
+        return method
+    labelled = [record for record in records if record.label >= 0]
+    subjects = {record.subject for record in labelled}
+    needed = 1 + sum(fraction > 0 for fraction in holdout)
+    if labelled and None not in subjects and "" not in subjects and len(subjects) >= needed:
+        return "subject"
+    return "clip"
+
+
+def assign_splits(records: Sequence[VideoRecord], method: str = "auto", holdout=DEFAULT_HOLDOUT,
+                  seed: int = 7) -> tuple[list[VideoRecord], str]:
+    """Train / valid / test splits for records that come without splits (own gestures).
+
+    - ``subject``: whole subjects are held out, so no person is on both sides: the sorted
+      subjects are shuffled with ``numpy.random.default_rng(seed)`` and
+      ``round(S * fraction)`` of them (at least one) go to ``test``, then ``valid``;
+    - ``clip``: within every class, ``round(n * fraction)`` of its clips (at least one each
+      while the class has clips to spare, never all of them) go to ``test`` and ``valid``,
+      drawn with the same generator over the classes in ascending order;
+    - ``auto``: ``subject`` when :func:`split_method` finds subjects, else ``clip``;
+    - ``none``: every record in ``train``.
+
+    Records with label ``-1`` go to ``train`` (preparation lists them as failures).
+
+    Args:
+        records: the records (their ``split`` is replaced).
+        method: one of :data:`SPLIT_METHODS`.
+        holdout: ``(valid, test)`` fractions (:func:`parse_holdout`).
+        seed: seed of the draw; the same records, method and seed give the same splits.
+
+    Returns:
+        ``(records with splits, one-line description of what was done)``.
+
+    Raises:
+        ValueError: ``subject`` asked for without a subject per clip or with too few subjects.
+
+    Example:
+    >>> clips = [VideoRecord(f"{label}/{index}.mp4", label=label) for label in (0, 1) for index in range(5)]
+    >>> split, text = assign_splits(clips, "clip", (0.2, 0.2), seed=7)
+    >>> sorted(split_summary(split).items())
+    [('test', 2), ('train', 6), ('valid', 2)]
+    """
+    valid_fraction, test_fraction = parse_holdout(holdout)
+    method = split_method(records, method, (valid_fraction, test_fraction))
+    records = list(records)
+    rng = np.random.default_rng(seed)
+    split_of = ["train"] * len(records)
+    if method == "none":
+        return [record.replace(split="train") for record in records], "no hold-out: every clip in train (--split-by none)"
+    if method == "subject":
+        subjects = sorted({record.subject for record in records if record.label >= 0 and record.subject})
+        if any(not record.subject for record in records if record.label >= 0):
+            raise ValueError("--split-by subject needs a subject for every clip (a manifest's subject column, "
+                             "ROOT/<label>/<subject>/<clip> folders or --subject-pattern). Received: clips without a subject")
+        shuffled = [subjects[index] for index in rng.permutation(len(subjects))]
+        valid_count, test_count = _holdout_counts(len(shuffled), valid_fraction, test_fraction)
+        if (test_fraction > 0 and not test_count) or (valid_fraction > 0 and not valid_count):
+            raise ValueError(f"--split-by subject: {len(subjects)} subject(s) cannot fill train, valid and test; use "
+                             f"--split-by clip or --holdout with a zero. Received: subjects {subjects}")
+        test_subjects, valid_subjects = set(shuffled[:test_count]), set(shuffled[test_count:test_count + valid_count])
+        for index, record in enumerate(records):
+            if record.subject in test_subjects:
+                split_of[index] = "test"
+            elif record.subject in valid_subjects:
+                split_of[index] = "valid"
+        train_subjects = sorted(set(subjects) - test_subjects - valid_subjects)
+        text = (f"by subject (seed {seed}): train {', '.join(train_subjects)} / valid {', '.join(sorted(valid_subjects)) or '-'}"
+                f" / test {', '.join(sorted(test_subjects)) or '-'}")
+        return [record.replace(split=split) for record, split in zip(records, split_of)], text
+    for label in sorted({record.label for record in records if record.label >= 0}):
+        members = [index for index, record in enumerate(records) if record.label == label]
+        order = [members[index] for index in rng.permutation(len(members))]
+        valid_count, test_count = _holdout_counts(len(order), valid_fraction, test_fraction)
+        for index in order[:test_count]:
+            split_of[index] = "test"
+        for index in order[test_count:test_count + valid_count]:
+            split_of[index] = "valid"
+    text = (f"per class, a seeded fraction of the clips (seed {seed}): valid {valid_fraction:g}, test {test_fraction:g} "
+            "(no subjects known: one person's clips may fall on both sides)")
+    return [record.replace(split=split) for record, split in zip(records, split_of)], text
+
+
 def split_summary(records: Sequence[VideoRecord]) -> dict[str, int]:
-    """``{split: number of records}`` in first-seen order."""
+    """``{split: number of records}``: ``train``, ``valid``, ``test`` first, then other splits in first-seen order.
+
+    Example:
+    >>> split_summary([VideoRecord("a", split="test"), VideoRecord("b"), VideoRecord("c", split="test")])
+    {'train': 1, 'test': 2}
+    """
     summary: dict[str, int] = {}
     for record in records:
         summary[record.split] = summary.get(record.split, 0) + 1
-    return summary
+    known = [name for name in ("train", "valid", "test") if name in summary]
+    return {name: summary[name] for name in known + [name for name in summary if name not in known]}
 
 
 _LAZY = {

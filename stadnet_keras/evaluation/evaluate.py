@@ -144,7 +144,9 @@ def predict_split(model, embeddings, split: str = "test", batch_size: int = 64) 
                 outputs.append(np.asarray(_select_output(prediction, model), dtype=np.float64))
     if not outputs:
         where = paths[0] if len(paths) == 1 else f"{len(paths)} embeddings files"
-        raise ValueError(f"{where}: no videos in split {split!r}. Received: splits {sorted(available)}")
+        raise ValueError(f"{where}: no videos in split {split!r} (evaluate another with --split, or prepare the data "
+                         f"with held-out splits: `stadnet prepare --folder` draws them, see --split-by / --holdout). "
+                         f"Received: splits {sorted(available)}")
     probabilities = np.concatenate(outputs, axis=0)
     count = sum(indices.size for indices in all_indices)
     if probabilities.ndim != 2 or probabilities.shape[0] != count:
@@ -286,7 +288,8 @@ def evaluate_run(
     class_names = run.class_names(num_classes)
     if labels.size and labels.max() >= num_classes:
         raise ValueError(
-            f"{embeddings_path}: labels go up to {int(labels.max())} but the model has {num_classes} classes. "
+            f"{embeddings_path}: labels go up to {int(labels.max())} but the model has {num_classes} classes "
+            f"(evaluate the embeddings the run was trained on, --embeddings, or train a run on these classes). "
             f"Received: labels in [{int(labels.min())}, {int(labels.max())}]"
         )
     labelled = labels >= 0

@@ -252,7 +252,8 @@ class RunDirectory:
         raise ValueError(
             f"{self.path}: no static detector (needed to embed hand crops): no {self.STATIC_DETECTOR}, and data.json "
             f"names {'no detector' if not recorded else repr(str(recorded)) + ', which does not exist'} "
-            f"(train with --set data.static_detector=PATH). Received: {self._listing()}"
+            f"(copy the detector the embeddings came from to {copied}, or train the run again with "
+            f"`stadnet train ... --set data.static_detector=PATH`). Received: {self._listing()}"
         )
 
     def load_static_detector(self):

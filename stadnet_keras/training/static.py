@@ -19,7 +19,10 @@ corners a rotation uncovers). Horizontal flips are off by default because left a
 right hands matter (``--flip`` turns them on).
 
 Validation: the file's ``valid`` split for an HDF5 file (``test`` samples are never
-used), otherwise a stratified random ``--validation-split``. The output folder gets:
+used), otherwise a stratified random ``--validation-split``. ``frame_stride`` (features
+files) trains on the crops of every k-th frame only: neighbouring frames of a clip are
+near copies, so an epoch costs k times less for nearly the same variety (the reported
+validation keeps every frame). The output folder gets:
 
 - ``static_detector.keras`` — the trained detector (class names in its config), written
   last, so its presence means the run finished;
@@ -41,6 +44,7 @@ import numpy as np
 
 from stadnet_keras import figures, metrics as metrics_lib
 from stadnet_keras.io import atomic_path, atomic_write_text
+from stadnet_keras.training.progress import keras_verbosity
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 VALID_SPLITS = ("valid", "validation", "val")
@@ -248,6 +252,19 @@ class FeaturesSource:
             self._handle = None
 
 
+def every_kth_frame(source, indices, stride: int):
+    """The items of ``indices`` whose frame is a multiple of ``stride`` (features sources;
+    an image folder has no frames: ``indices`` unchanged).
+
+    Example:
+    >>> every_kth_frame(source, np.arange(len(source)), 3)  # doctest: +SKIP
+    """
+    indices = np.asarray(indices, "int64")
+    if int(stride) <= 1 or not hasattr(source, "frame"):
+        return indices
+    return indices[source.frame[indices] % int(stride) == 0]
+
+
 def open_source(data):
     """A :class:`FolderSource` for a folder, a :class:`FeaturesSource` for an HDF5 file."""
     data = Path(data)
@@ -404,6 +421,47 @@ def recalibrate_batch_norm(model, batches, max_batches: int = 50) -> int:
     return used
 
 
+#: the Keras file of the Inception V3 ImageNet weights without the top (what ``weights="imagenet"`` downloads)
+IMAGENET_NOTOP_FILE = "inception_v3_weights_tf_dim_ordering_tf_kernels_notop.h5"
+
+
+def build_detector(input_size, weights=None, **kwargs):
+    """:func:`~stadnet_keras.models.static_detector.build_static_detector`, with a one-line
+    error when ``weights="imagenet"`` cannot be downloaded (offline).
+
+    Args:
+        input_size: crop side ``S``.
+        weights: ``"imagenet"``, None / ``"none"`` or a weights path.
+        **kwargs: more :func:`build_static_detector` arguments.
+
+    Returns:
+        The detector.
+
+    Raises:
+        ValueError: the ImageNet weights download failed; the message says how to pass a
+            local file instead.
+
+    Example:
+    ```python
+    detector = build_detector(75, weights=None, num_classes=3)
+    ```
+    """
+    from stadnet_keras.models.static_detector import build_static_detector
+
+    try:
+        return build_static_detector(input_size=input_size, weights=weights, **kwargs)
+    except Exception as error:  # keras.utils.get_file raises a bare Exception("URL fetch failure ...")
+        if weights != "imagenet" or not ("URL fetch failure" in str(error) or isinstance(error, OSError)):
+            raise
+        reason = " ".join(str(error).split())
+        reason = reason.split(" -- ", 1)[-1][-200:]  # keras: "URL fetch failure on URL: code -- reason"
+        raise ValueError(
+            f"--weights imagenet needs the Keras download of the Inception V3 ImageNet weights ({IMAGENET_NOTOP_FILE}, "
+            f"87 MB), which failed (offline?); download it once elsewhere and pass --weights /path/to/{IMAGENET_NOTOP_FILE} "
+            f"(or put it in ~/.keras/models/), or train from scratch with --weights none. Received: {reason}"
+        ) from None
+
+
 def train_static_detector(
     data,
     out,
@@ -421,9 +479,10 @@ def train_static_detector(
     background_probability=0.5,
     embedding_dim=1024,
     dropout=0.5,
-    verbose=1,
+    verbose="auto",
     run_eagerly=False,
     bn_recalibration_batches=50,
+    frame_stride=1,
 ):
     """Trains the static detector on an image folder or a features HDF5 (module docs).
 
@@ -440,11 +499,17 @@ def train_static_detector(
         augment: apply :class:`Augmentation` to training crops.
         flip, max_rotation, brightness, background_probability: augmentation settings.
         embedding_dim, dropout: detector settings.
-        verbose: Keras ``fit`` verbosity.
+        verbose: Keras ``fit`` verbosity, or ``"auto"``: a progress bar per batch in a
+            terminal, one line per epoch otherwise (:func:`keras_verbosity`); a line
+            stating the crops, epochs and steps is printed first unless 0.
         run_eagerly: run Keras eagerly (no graph tracing: faster for a handful of steps,
             slower for real training).
         bn_recalibration_batches: after training, re-estimate the BatchNorm statistics over
             this many training batches (:func:`recalibrate_batch_norm`); 0 turns it off.
+        frame_stride: features files: train on the crops of every ``frame_stride``-th
+            frame only (module docs); 1 keeps every frame. The per-epoch validation during
+            ``fit`` (only with several epochs) uses the same frames; ``metrics.json``
+            evaluates every validation crop after the BatchNorm pass.
 
     Returns:
         The metrics dict written to ``metrics.json``.
@@ -456,24 +521,27 @@ def train_static_detector(
     """
     import keras
 
-    from stadnet_keras.models.static_detector import build_static_detector
-
     out = Path(out)
+    verbose = keras_verbosity(verbose)
     if int(epochs) < 1 or int(batch_size) < 1:
         raise ValueError(f"`epochs` and `batch_size` must be at least 1. Received: epochs={epochs}, batch_size={batch_size}")
+    if int(frame_stride) < 1:
+        raise ValueError(f"`frame_stride` must be at least 1. Received: frame_stride={frame_stride}")
     if not 0.0 <= float(validation_split) < 1.0:
         raise ValueError(f"`validation_split` must be in [0, 1). Received: validation_split={validation_split}")
     source = open_source(data)
     try:
         rng = np.random.default_rng(seed)
         train_indices, valid_indices = source.split(float(validation_split), rng)
+        all_train = len(train_indices)
+        train_indices = every_kth_frame(source, train_indices, frame_stride)
         if len(train_indices) == 0:
             raise ValueError(f"{source.description}: no training crops after the split. Received: {len(source)} crops")
         keras.utils.set_random_seed(int(seed))
-        detector = build_static_detector(
-            input_size=input_size,
-            num_classes=len(source.class_names),
+        detector = build_detector(
+            input_size,
             weights=weights,
+            num_classes=len(source.class_names),
             embedding_dim=embedding_dim,
             dropout=dropout,
             class_names=source.class_names,
@@ -493,7 +561,15 @@ def train_static_detector(
             if augment else None
         )
         train_data = dataset_class(source, train_indices, batch_size, detector.input_size, augmentation, shuffle=True, seed=seed)
-        valid_data = dataset_class(source, valid_indices, batch_size, detector.input_size) if len(valid_indices) else None
+        # the per-epoch check during fit sees the same 1-in-k frames, and only with several epochs: after one
+        # epoch it would repeat the final evaluation (metrics.json, every validation crop, after the BN pass)
+        monitored = every_kth_frame(source, valid_indices, frame_stride) if int(epochs) > 1 else []
+        valid_data = dataset_class(source, monitored, batch_size, detector.input_size) if len(monitored) else None
+        if verbose:
+            kept = "" if len(train_indices) == all_train else f" (1 frame in {int(frame_stride)}: {len(train_indices)} of {all_train})"
+            print(f"train-static: {len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops, "
+                  f"{len(source.class_names)} classes, {int(detector.input_size)} px, weights {weights or 'none'}; "
+                  f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} steps", flush=True)
         history = classifier.fit(train_data, validation_data=valid_data, epochs=int(epochs), verbose=verbose)
         if bn_recalibration_batches:
             recalibrate_batch_norm(
@@ -541,6 +617,7 @@ def train_static_detector(
             "learning_rate": float(learning_rate),
             "augment": bool(augment),
             "bn_recalibration_batches": int(bn_recalibration_batches),
+            "frame_stride": int(frame_stride),
             "flip": bool(flip),
             "seed": int(seed),
             "history": {key: [float(value) for value in values] for key, values in history.history.items()},

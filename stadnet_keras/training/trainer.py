@@ -57,8 +57,10 @@ from stadnet_keras.training.phases import (
     make_optimizer,
     phase_boundaries,
     phase_schedule,
+    phase_trainable_names,
     set_phase_trainable,
 )
+from stadnet_keras.training.progress import PhaseHeadings, keras_verbosity
 from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, read_history
 
 __all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "is_chief", "load_training_data", "make_dataset",
@@ -180,7 +182,8 @@ def load_training_data(config: StaDNetConfig, files) -> TrainingData:
         if class_names is None:
             class_names, shapes = names, file_shapes
         elif names != class_names:
-            raise ValueError(f"{path}: class_names differ from those of {files[0]}. Received: {names[:5]}...")
+            raise ValueError(f"{path}: class_names differ from those of {files[0]} (prepare every file with the same "
+                             f"`stadnet prepare --classes` list). Received: {names[:5]}...")
         elif file_shapes != shapes:
             raise ValueError(f"{path}: sample shapes (T, D, P)={file_shapes} differ from {files[0]}'s {shapes}. Received: {file_shapes}")
         has_train = bool(np.any(splits_per_file[-1] == data_config.train_split))
@@ -561,6 +564,9 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
 
     recorder = RunRecorder(run, bounds, state, training.checkpoint, chief=chief)
     extra = list(callbacks or [])
+    verbose = keras_verbosity(training.verbose)
+    if chief:  # the stage name, its epochs and what it unlocks, as each stage starts (whatever Keras prints)
+        extra.append(PhaseHeadings(bounds, lambda model, phase: phase_trainable_names(model, phase, training.train_cnn)))
     boundaries = []
     finished = True
     seed = int(training.seed)
@@ -583,7 +589,7 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
             callbacks=[recorder] + extra, initial_epoch=completed, first_epoch=0,
             train_cnn=training.train_cnn, strategy=strategy, steps_per_epoch=training.steps_per_epoch,
             validation_steps=training.validation_steps if valid_ds is not None else None,
-            resume_optimizer=resume_optimizer, verbose=training.verbose, compile_kwargs=compile_kwargs,
+            resume_optimizer=resume_optimizer, verbose=verbose, compile_kwargs=compile_kwargs,
         )
         boundaries += result.boundaries
         completed = result.epoch
@@ -613,7 +619,7 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
             callbacks=[recorder] + extra, initial_epoch=completed, first_epoch=first_epoch,
             train_cnn=training.train_cnn, strategy=strategy, steps_per_epoch=training.steps_per_epoch,
             validation_steps=training.validation_steps if valid_ds is not None else None,
-            resume_optimizer=resume_optimizer, verbose=training.verbose, compile_kwargs=compile_kwargs,
+            resume_optimizer=resume_optimizer, verbose=verbose, compile_kwargs=compile_kwargs,
         )
         boundaries += result.boundaries
         completed = result.epoch

@@ -3,6 +3,7 @@
 
 import ast
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -55,13 +56,16 @@ def test_help_of_every_command_works_without_tensorflow():
         "        except SystemExit as exit:\n"
         "            code = exit.code\n"
         "    codes[str(name)] = [code, 'usage: stadnet' in out.getvalue()]\n"
-        "print(json.dumps({'codes': codes, 'tf': 'tensorflow' in sys.modules, 'keras': 'keras' in sys.modules}))\n"
+        "heavy = sorted({name.split('.')[0] for name in sys.modules} & set(sys.argv[1:]))\n"
+        "print(json.dumps({'codes': codes, 'heavy': heavy}))\n"
     )
-    result = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=180)
+    # what makes --help slow: TensorFlow (9-50 s), scikit-learn / SciPy (2 s), and the rest of the stack
+    heavy = ["tensorflow", "keras", "jax", "sklearn", "scipy", "matplotlib", "mediapipe", "cv2", "h5py"]
+    result = subprocess.run([sys.executable, "-c", probe, *heavy], capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr[-2000:]
     report = json.loads(result.stdout.strip().splitlines()[-1])
     assert report["codes"] == {name: [0, True] for name in ["None", *COMMANDS]}
-    assert report["tf"] is False and report["keras"] is False
+    assert report["heavy"] == []
 
 
 @pytest.mark.parametrize("argv, prog", [(["no-such-command"], "stadnet"), (["demo", "--no-such-option"], "stadnet demo")])
@@ -70,3 +74,76 @@ def test_unknown_command_or_option_exits_2_naming_the_command(argv, prog, capsys
         main(argv)
     assert exit_info.value.code == 2
     assert f"usage: {prog}" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- logs
+
+NATIVE_LINES = (  # as TensorFlow 2.19 and MediaPipe 0.10.21 print them on a CPU-only machine
+    b"2026-12-15 02:44:40.877910: I tensorflow/core/util/port.cc:153] oneDNN custom operations are on.",
+    b"E0000 00:00:1797302680.967508   30172 cuda_dnn.cc:8579] Unable to register cuDNN factory: Attempting to register",
+    b"W0000 00:00:1797302681.012920   30172 computation_placer.cc:177] computation placer already registered.",
+    b"2026-12-15 02:44:50.241665: E external/local_xla/xla/stream_executor/cuda/cuda_platform.cc:51] failed call "
+    b"to cuInit: INTERNAL: CUDA error: Failed call to cuInit: UNKNOWN ERROR (303)",
+    b"WARNING: All log messages before absl::InitializeLog() is called are written to STDERR",
+    b"W0000 00:00:1797303152.779361     469 inference_feedback_manager.cc:114] Feedback manager requires a model",
+    b"INFO: Created TensorFlow Lite XNNPACK delegate for CPU.",
+)
+
+
+def test_native_log_lines_are_told_from_ours():
+    from stadnet_keras.commands.logs import is_native_log_line
+
+    assert all(is_native_log_line(line) for line in NATIVE_LINES)
+    for ours in (b"stadnet train: error: runs/x: no state.json", b"Epoch 1/4", b"E1 is a class name",
+                 b"2026-12-15 is a date", b"prepare:  50%|#####     | 2/4", b"WARNING: our own warning"):
+        assert not is_native_log_line(ours), ours
+
+
+@pytest.mark.parametrize("level", ["quiet", "verbose"])
+def test_quiet_mode_filters_descriptor_2_in_a_real_process(level):
+    script = (
+        "import os, sys\n"
+        "from stadnet_keras.commands.logs import quiet_logs\n"
+        "lines = [bytes.fromhex(item) for item in sys.argv[2:]]\n"
+        "with quiet_logs(sys.argv[1]) as level:\n"
+        "    for line in lines:\n"
+        "        os.write(2, line + b'\\n')\n"
+        "    os.write(2, b'native text of ours\\n')\n"
+        "    print('python stderr', file=sys.stderr)\n"
+        "    os.write(2, b'\\rbar 50%')\n"
+        "    print('tty', sys.stderr.isatty(), level)\n"
+        "print('after', file=sys.stderr)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script, level, *(line.hex() for line in NATIVE_LINES)],
+                            capture_output=True, timeout=60)
+    assert result.returncode == 0, result.stderr.decode()[-2000:]
+    err = result.stderr
+    for ours in (b"native text of ours\n", b"python stderr\n", b"\rbar 50%", b"after\n"):
+        assert ours in err
+    assert all((line in err) == (level == "verbose") for line in NATIVE_LINES)
+    assert result.stdout.decode().split() == ["tty", "False", level]  # a pipe stays a pipe
+
+
+@pytest.mark.slow
+def test_a_tensorflow_command_prints_only_its_own_one_line_error(tmp_path):
+    """`embed` imports Keras (TensorFlow: ~25 native lines on a CPU machine) before it finds the detector missing."""
+    result = subprocess.run([sys.executable, "-m", "stadnet_keras", "embed", str(tmp_path / "f.h5"), "--detector",
+                             str(tmp_path / "d.keras"), "--out", str(tmp_path / "e.h5")],
+                            capture_output=True, text=True, timeout=300, env={**os.environ, "TF_CPP_MIN_LOG_LEVEL": ""})
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [f"stadnet embed: error: {tmp_path / 'd.keras'}: static detector file not found"]
+
+
+def test_verbose_and_debug_are_accepted_before_or_after_the_command(tmp_path, capsys):
+    from stadnet_keras.cli import build_parser, log_level
+
+    parser, _ = command_parser("merge")
+    assert log_level(build_parser().parse_args(["--verbose"]), parser.parse_args(["--out", "x", "y"])) == "verbose"
+    assert log_level(build_parser().parse_args([]), parser.parse_args(["--out", "x", "y", "--debug"])) == "debug"
+    assert log_level(build_parser().parse_args([]), parser.parse_args(["--out", "x", "y"])) is None
+    missing = tmp_path / "missing.h5"
+    assert main(["--debug", "merge", "--out", str(tmp_path / "m.h5"), str(missing)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and err.strip().splitlines()[-1].startswith("stadnet merge: error:")
+    assert main(["merge", "--out", str(tmp_path / "m.h5"), str(missing)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1  # without --debug: one line

@@ -85,8 +85,9 @@ def test_train_static_passes_config_values_and_explicit_options_win(tmp_path, mo
     assert main(base + ["--epochs", "7", "--weights", "imagenet", "--set", "static_detector.batch_size=4",
                         "--set", "static_detector.run_eagerly=true"]) == 0
     preset, explicit = calls
-    assert (preset["input_size"], preset["weights"], preset["epochs"], preset["batch_size"]) == (75, None, 4, 32)
-    assert preset["run_eagerly"] is False and preset["learning_rate"] == pytest.approx(1e-4)
+    assert (preset["input_size"], preset["weights"], preset["epochs"], preset["batch_size"]) == (75, None, 1, 32)
+    assert preset["run_eagerly"] is False and preset["learning_rate"] == pytest.approx(1e-3)
+    assert (preset["frame_stride"], preset["bn_recalibration_batches"], preset["augment"]) == (2, 20, True)
     assert (explicit["weights"], explicit["epochs"], explicit["batch_size"], explicit["run_eagerly"]) == ("imagenet", 7, 4, True)
 
 

@@ -143,3 +143,11 @@ def test_layout_is_the_smoke_run_and_knows_when_it_is_complete(tmp_path):
         path.write_text("")
     assert layout.complete()
     assert pipeline.SECTIONS["prepare"] == ("prepare", "depth")
+
+
+def test_the_demo_shows_progress_and_its_overlay_names_the_true_label(tmp_path):
+    steps = {step.name: list(step.argv) for step in _plans(tmp_path)["demo"]}
+    assert not any("--no-progress" in argv for argv in steps.values())  # prepare and embed draw their bars
+    predict = _parse("predict", steps["predict"][1:])
+    assert predict.labels_from == str(tmp_path / "out" / "synth" / "manifest.csv")
+    assert predict.output == str(tmp_path / "out" / "prediction.json")  # the JSON goes there, not to the console

@@ -110,3 +110,65 @@ def test_write_manifest_keeps_unknown_label_names(tmp_path):
     assert [(r.video, r.label, r.label_name, r.subject) for r in again] == [
         ("a.mp4", 0, "wave", "s1"), ("b.mp4", -1, "jump", "s2"),
     ]
+
+
+def test_folder_without_splits_gets_them_and_writes_them_to_its_manifest(tmp_path):
+    from stadnet_keras.data.manifest import load_custom_records
+
+    root = tmp_path / "gestures"
+    for label in ("stop", "wave"):
+        for index in range(5):
+            _touch(root / label / f"{index}.mp4")
+    manifest = tmp_path / "features.manifest.csv"
+    records, names, text = load_custom_records(folder=root, manifest_out=manifest, holdout=(0.2, 0.2), seed=7)
+    assert names == ["stop", "wave"] and "seeded fraction" in text
+    for label in (0, 1):  # 5 clips per class: 1 test, 1 valid, 3 train
+        splits = sorted(r.split for r in records if r.label == label)
+        assert splits == ["test", "train", "train", "train", "valid"]
+    reloaded, _ = load_manifest(manifest, class_names=names)
+    assert [(r.path, r.label, r.split) for r in reloaded] == [(r.path, r.label, r.split) for r in records]
+    again, _, _ = load_custom_records(folder=root, holdout=(0.2, 0.2), seed=7)
+    assert [r.split for r in again] == [r.split for r in records]
+
+
+def test_subject_folders_and_file_name_patterns_give_subject_splits(tmp_path):
+    from stadnet_keras.data.manifest import load_custom_records
+
+    root = tmp_path / "by_subject"
+    for label in ("stop", "wave"):
+        for subject in ("anna", "ben", "cleo", "dan", "eve"):
+            _touch(root / label / subject / "take1.mp4")
+    records, _, text = load_custom_records(folder=root, holdout=(0.2, 0.2), seed=1)
+    assert {r.subject for r in records} == {"anna", "ben", "cleo", "dan", "eve"} and text.startswith("by subject")
+    by_subject = {}
+    for record in records:
+        assert by_subject.setdefault(record.subject, record.split) == record.split
+    assert sorted(by_subject.values()) == ["test", "train", "train", "train", "valid"]
+
+    flat = tmp_path / "flat"
+    for label in ("stop", "wave"):
+        for subject in ("s1", "s2", "s3"):
+            _touch(flat / label / f"{subject}_{label}.mp4")
+    records, _ = load_folder_dataset(flat, subject_pattern=r"^(s\d+)_")
+    assert [r.subject for r in records] == ["s1", "s2", "s3"] * 2
+    records, _, text = load_custom_records(folder=flat, subject_pattern=r"^(?P<subject>s\d+)_", split_by="clip")
+    assert "seeded fraction" in text  # clip split asked for although subjects are known
+    with pytest.raises(ValueError, match="regular expression"):
+        load_folder_dataset(flat, subject_pattern="(")
+
+
+def test_manifest_splits_are_kept_or_drawn(tmp_path):
+    from stadnet_keras.data.manifest import load_custom_records
+
+    rows = "".join(f"{label}{index}.mp4,{label},s{index}\n" for label in ("a", "b") for index in range(3))
+    (tmp_path / "plain.csv").write_text("video,label,subject\n" + rows)
+    records, _, text = load_custom_records(manifest=tmp_path / "plain.csv", seed=7)
+    assert text.startswith("by subject") and {r.split for r in records} == {"train", "valid", "test"}
+    (tmp_path / "partial.csv").write_text("video,label,split\nx.mp4,a,test\ny.mp4,a,\nz.mp4,b,valid\n")
+    records, _, text = load_custom_records(manifest=tmp_path / "partial.csv")
+    assert [r.split for r in records] == ["test", "train", "valid"] and "1 clip(s) without a split: train" in text
+    split_folders = tmp_path / "split_folders"
+    for name in ("train/a/1.mp4", "test/a/2.mp4"):
+        _touch(split_folders / name)
+    records, _, text = load_custom_records(folder=split_folders)
+    assert [r.split for r in records] == ["train", "test"] and text == "as given by the split folders"

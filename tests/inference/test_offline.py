@@ -85,6 +85,30 @@ def test_predict_command_prints_json_and_renders_an_overlay(setup, capsys):
     assert np.abs(rendered.astype(int) - original.astype(int)).mean() > 0.5  # something was drawn
 
 
+def test_predict_with_the_true_label_records_it_draws_it_and_writes_json_only_to_output(setup, tmp_path, capsys):
+    manifest = tmp_path / "labels.csv"
+    true_label = CLASS_NAMES[1]
+    manifest.write_text(f"video,label\n{setup['video']},{true_label}\nother.avi,{CLASS_NAMES[0]}\n")
+    output, overlay = tmp_path / "result.json", tmp_path / "overlay.png"
+    assert cli_main(["predict", str(setup["video"]), "--run", str(setup["run"]["run"]), "--pose-dir",
+                     str(setup["pose_dir"]), "--depth-weights", str(setup["run"]["depth_dir"]), "--labels-from",
+                     str(manifest), "--output", str(output), "--render", str(overlay)]) == 0
+    printed = capsys.readouterr()
+    result = json.loads(output.read_text())
+    assert printed.out == "" and result["true_label"] == true_label
+    assert result["correct"] == (result["dynamic"][0]["label"] == true_label)
+    assert f"true {true_label}: {'right' if result['correct'] else 'wrong'}" in printed.err
+    plain = tmp_path / "plain.png"
+    setup["recognizer"].predict_video(setup["video"], pose_dir=setup["pose_dir"], render=plain)
+    import cv2
+
+    drawn, without = cv2.imread(str(overlay)), cv2.imread(str(plain))
+    assert drawn.shape == without.shape and np.any(drawn != without)  # the true label and the verdict are drawn
+    assert cli_main(["predict", str(setup["video"]), "--run", str(setup["run"]["run"]), "--pose-dir",
+                     str(setup["pose_dir"]), "--true-label", "no-such-class"]) == 2
+    assert "is not a class of" in capsys.readouterr().err
+
+
 def test_bad_inputs_are_one_line_errors(setup, tmp_path, capsys):
     assert cli_main(["predict", str(tmp_path / "missing.mp4"), "--run", str(setup["run"]["run"])]) == 2
     assert "missing.mp4" in capsys.readouterr().err

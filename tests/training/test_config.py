@@ -170,7 +170,9 @@ def test_pipeline_sections_state_crops_frames_backend_and_weights_once():
         assert (config.prepare.crop_size, config.prepare.sequence_length, config.prepare.layout) == (224, 40, "paper")
         assert config.static_detector.weights == "imagenet" and config.static_detector.input_size is None
     assert demo.prepare.crop_size == 75 and detector_weights(demo.static_detector.weights) is None
-    assert demo.static_detector.epochs == 4 and demo.static_detector.batch_size == 32
+    assert demo.static_detector.epochs == 1 and demo.static_detector.batch_size == 32
+    assert demo.static_detector.frame_stride == 2 and demo.static_detector.bn_recalibration_batches == 20
+    assert (chalearn.static_detector.frame_stride, chalearn.static_detector.bn_recalibration_batches) == (1, 50)
     for config in (chalearn, praxis, demo):
         assert config.prepare.backend == "mediapipe" and config.depth.weights is None
     # without --config: the dataclass defaults, which are the commands' old defaults

@@ -244,3 +244,46 @@ def test_recalibrate_batch_norm_sets_moving_statistics_to_the_batch_average():
     np.testing.assert_allclose(np.array(norm.moving_mean), np.mean([a.mean(0) for a in activations], 0), rtol=1e-5)
     np.testing.assert_allclose(np.array(norm.moving_variance), np.mean([a.var(0) for a in activations], 0), rtol=1e-4)
     assert norm.momentum == 0.99 and np.array_equal(np.array(dense.kernel), kernel_before)
+
+
+def test_every_kth_frame_keeps_the_crops_of_frames_divisible_by_k(tmp_path):
+    from stadnet_keras.training.static import every_kth_frame
+
+    path = tmp_path / "features.h5"
+    write_static_features(path)
+    source = FeaturesSource(path)
+    everything = np.arange(len(source))
+    kept = every_kth_frame(source, everything, 2)
+    assert len(kept) and set(source.frame[kept]) <= {0, 2}  # 3 frames per video: 0 and 2 stay
+    np.testing.assert_array_equal(kept, everything[source.frame % 2 == 0])
+    np.testing.assert_array_equal(every_kth_frame(source, everything, 1), everything)
+    source.close()
+
+
+def test_imagenet_weights_offline_is_one_line_naming_the_local_file_option(tmp_path, monkeypatch, capsys):
+    from stadnet_keras.models import static_detector
+
+    def offline(**kwargs):
+        assert kwargs["weights"] == "imagenet"
+        raise Exception("URL fetch failure on https://storage.googleapis.com/tensorflow/keras-applications/"
+                        "inception_v3/inception_v3_weights_tf_dim_ordering_tf_kernels_notop.h5: None -- "
+                        "[Errno -3] Temporary failure in name resolution")
+
+    monkeypatch.setattr(static_detector, "build_static_detector", offline)
+    assert cli.main(["train-static", "--out", str(tmp_path / "out"), "--epochs", "0", "--input-size", "75",
+                     "--weights", "imagenet"]) == 2
+    message = capsys.readouterr().err.strip()
+    assert "\n" not in message and message.startswith("stadnet train-static: error: --weights imagenet needs")
+    assert "--weights /path/to/inception_v3_weights_tf_dim_ordering_tf_kernels_notop.h5" in message
+    assert "--weights none" in message and "Temporary failure in name resolution" in message
+    assert not (tmp_path / "out").exists()
+
+
+def test_train_static_downloads_nothing_by_default(tmp_path, monkeypatch):
+    from stadnet_keras.models import static_detector
+
+    asked = []
+    monkeypatch.setattr(static_detector, "build_static_detector", lambda **kwargs: asked.append(kwargs) or keras.Sequential())
+    monkeypatch.setattr(keras.Sequential, "save", lambda self, path: open(path, "wb").close())
+    assert cli.main(["train-static", "--out", str(tmp_path / "out"), "--epochs", "0", "--input-size", "75"]) == 0
+    assert asked[0]["weights"] is None  # --weights none: Inception V3 from scratch
