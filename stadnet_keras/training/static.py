@@ -569,7 +569,8 @@ def train_static_detector(
             kept = "" if len(train_indices) == all_train else f" (1 frame in {int(frame_stride)}: {len(train_indices)} of {all_train})"
             print(f"train-static: {len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops, "
                   f"{len(source.class_names)} classes, {int(detector.input_size)} px, weights {weights or 'none'}; "
-                  f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} steps", flush=True)
+                  f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step{'' if len(train_data) == 1 else 's'}",
+                  flush=True)
         history = classifier.fit(train_data, validation_data=valid_data, epochs=int(epochs), verbose=verbose)
         if bn_recalibration_batches:
             recalibrate_batch_norm(

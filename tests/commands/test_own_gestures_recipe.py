@@ -15,7 +15,6 @@ overlay with the prediction.
 import json
 import re
 import shlex
-import time
 from pathlib import Path
 
 import numpy as np
@@ -93,15 +92,13 @@ def test_own_gestures_recipe_runs_as_written_on_a_folder_per_class(tmp_path, mon
     monkeypatch.chdir(tmp_path)
     for words in recipe_commands():
         argv = words + FAST.get(words[0], [])
-        started = time.perf_counter()
         assert main(argv) == 0, f"stadnet {shlex.join(argv)} failed:\n{capsys.readouterr().err[-3000:]}"
         printed = capsys.readouterr()
-        with capsys.disabled():
-            print(f"\n  stadnet {words[0]}: {time.perf_counter() - started:.1f} s", end="")
-        if words[0] == "prepare":  # every class has train clips; valid and test are held out
-            manifest = list(Path("features.manifest.csv").read_text().splitlines())[1:]
-            splits = {line.split(",")[2] for line in manifest}
-            assert splits == {"train", "valid", "test"} and len(manifest) == 12
+        if words[0] == "prepare":  # 3 clips per class: one each for train, valid and test
+            manifest = [line.split(",") for line in Path("features.manifest.csv").read_text().splitlines()[1:]]
+            assert len(manifest) == 12
+            for label in LABELS:
+                assert sorted(row[2] for row in manifest if row[1] == label) == ["test", "train", "valid"], label
             assert "prepare: splits per class, a seeded fraction" in printed.out
         if words[0] == "train":
             assert "train: static detector of the embeddings" in printed.out
