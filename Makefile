@@ -21,8 +21,11 @@ $(STAMP): setup.cfg pyproject.toml setup.py $(LOCK)
 
 install: $(STAMP)
 
+# The suite runs in parallel (pytest-xdist), one process per core up to TEST_WORKERS; each test
+# file stays in one process (its module fixtures are built once). TEST_WORKERS=0 runs serially.
+TEST_WORKERS ?= 4
 test: $(STAMP)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n auto --maxprocesses=$(TEST_WORKERS) --dist loadfile) tests
 
 demo: $(STAMP)
 	$(VENV)/bin/stadnet demo --out demo_output
