@@ -25,6 +25,7 @@ config.training.phases.head   # epochs of the first transfer phase
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +38,8 @@ PRESETS = ("chalearn", "praxis", "demo")
 STRATEGIES = ("default", "mirrored", "multi_worker")
 CELLS = ("lstm", "gru")
 LAYOUTS = ("paper", "released")
+#: `prepare.crop_encoding` (as `stadnet_keras.data.crops_codec.ENCODINGS`; config.py imports nothing of the package)
+CROP_ENCODINGS = ("lzf", "jpeg", "png")
 
 
 @dataclass
@@ -52,7 +55,11 @@ class PreparationConfig:
         backend: pose backend when a video has no OpenPose JSON (`mediapipe`); also the
             default of `stadnet predict --backend` and `stadnet stream --backend`.
         min_frames: shorter videos fail with `too_short`.
-        workers: worker processes of `stadnet prepare`.
+        workers: worker processes of `stadnet prepare`, or `auto` (from the cores and the
+            free memory, `data.prepare.resolve_workers`).
+        crop_encoding: how the hand crops are stored: `lzf` (uint8 arrays), `jpeg` or
+            `png` (one image per crop, `stadnet_keras.data.crops_codec`).
+        jpeg_quality: JPEG quality (1..100) of `crop_encoding: jpeg`.
     """
 
     crop_size: int = 224
@@ -60,7 +67,9 @@ class PreparationConfig:
     layout: str = "paper"
     backend: str = "mediapipe"
     min_frames: int = 5
-    workers: int = 1
+    workers: int | str = 1
+    crop_encoding: str = "lzf"
+    jpeg_quality: int = 90
 
 
 @dataclass
@@ -278,17 +287,20 @@ def _to_plain(value):
     return value
 
 
-def valid_keys(cls=StaDNetConfig, prefix: str = "") -> list[str]:
-    """All dotted leaf keys of a config dataclass, e.g. `training.phases.head`."""
-    keys = []
+def _leaves(cls, prefix: str = ""):
+    """`(dotted key, annotation)` of every leaf field of a config dataclass."""
     hints = typing.get_type_hints(cls)
     for item in dataclasses.fields(cls):
         kind = hints[item.name]
         if dataclasses.is_dataclass(kind):
-            keys.extend(valid_keys(kind, f"{prefix}{item.name}."))
+            yield from _leaves(kind, f"{prefix}{item.name}.")
         else:
-            keys.append(f"{prefix}{item.name}")
-    return keys
+            yield f"{prefix}{item.name}", kind
+
+
+def valid_keys(cls=StaDNetConfig, prefix: str = "") -> list[str]:
+    """All dotted leaf keys of a config dataclass, e.g. `training.phases.head`."""
+    return [key for key, _ in _leaves(cls, prefix)]
 
 
 def _coerce(value, kind, key: str):
@@ -380,7 +392,132 @@ def _build(cls, mapping, prefix: str = ""):
     return cls(**values)
 
 
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of a numeric config field (bounds inclusive unless `open_*`).
+
+    Args:
+        minimum, maximum: bounds (None: unbounded).
+        integer: the field holds integers (counts, sizes) rather than real numbers.
+        open_minimum, open_maximum: exclude the bound itself (`> 0`, `< 1`).
+        note: why, appended to the error (`"Inception V3's minimum"`).
+    """
+
+    minimum: float | None = None
+    maximum: float | None = None
+    integer: bool = True
+    open_minimum: bool = False
+    open_maximum: bool = False
+    note: str = ""
+
+    def contains(self, value) -> bool:
+        """True when `value` is a finite number inside the range."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return False
+        if self.minimum is not None and (value <= self.minimum if self.open_minimum else value < self.minimum):
+            return False
+        return self.maximum is None or (value < self.maximum if self.open_maximum else value <= self.maximum)
+
+    def describe(self) -> str:
+        """`"an integer >= 1"`, `"a finite number > 0"`, `"a number in [0, 1)"`."""
+        kind = "an integer" if self.integer else "a finite number"
+        low, high = _bound_text(self.minimum), _bound_text(self.maximum)
+        if self.minimum is not None and self.maximum is not None:
+            text = f"{kind} in {'(' if self.open_minimum else '['}{low}, {high}{')' if self.open_maximum else ']'}"
+        elif self.minimum is not None:
+            text = f"{kind} {'>' if self.open_minimum else '>='} {low}"
+        elif self.maximum is not None:
+            text = f"{kind} {'<' if self.open_maximum else '<='} {high}"
+        else:
+            text = kind
+        return text + (f" ({self.note})" if self.note else "")
+
+
+def _bound_text(value) -> str:
+    return "" if value is None else (str(int(value)) if float(value).is_integer() else f"{value:g}")
+
+
+_COUNT, _NON_NEGATIVE = Range(1), Range(0)
+_POSITIVE_RATE, _DECAY = Range(0, integer=False, open_minimum=True), Range(0, integer=False)
+_FRACTION = Range(0, 1, integer=False, open_maximum=True)
+#: The allowed range of every numeric field (one table; `tests/faults/test_config_ranges.py`
+#: fails for a numeric field without an entry). `null` stays allowed where the field is
+#: Optional; list fields are checked element by element.
+FIELD_RANGES = {
+    "prepare.crop_size": Range(75, note="Inception V3's minimum"),
+    "prepare.sequence_length": _COUNT,
+    "prepare.min_frames": _COUNT,
+    "prepare.workers": Range(1, note="or auto"),
+    "prepare.jpeg_quality": Range(1, 100),
+    "static_detector.input_size": Range(75, note="Inception V3's minimum; or null"),
+    "static_detector.epochs": _NON_NEGATIVE,
+    "static_detector.batch_size": _COUNT,
+    "static_detector.learning_rate": _POSITIVE_RATE,
+    "static_detector.embed_batch_size": _COUNT,
+    "static_detector.frame_stride": _COUNT,
+    "static_detector.bn_recalibration_batches": _NON_NEGATIVE,
+    "data.validation_fraction": _FRACTION,
+    "data.shuffle_buffer": _COUNT,
+    "model.sequence_length": _COUNT,
+    "model.embedding_dim": _COUNT,
+    "model.pose_dim": _COUNT,
+    "model.pose_units": _COUNT,
+    "model.fusion_units": _COUNT,
+    "model.rnn_units": _COUNT,
+    "model.dynamic_units": _COUNT,
+    "model.fusion_dropout": _FRACTION,
+    "model.dropout": _FRACTION,
+    "training.seed": Range(0, 2**32 - 1),
+    "training.batch_size": _COUNT,
+    "training.learning_rate": _POSITIVE_RATE,
+    "training.decay": _DECAY,
+    "training.steps_per_epoch": Range(1, note="or null: one pass over the training split"),
+    "training.validation_steps": Range(1, note="or null: the whole split"),
+    "training.pretrain.top_k": _COUNT,
+    "training.pretrain.learning_rate": _POSITIVE_RATE,
+    "training.pretrain.decay": _DECAY,
+    "training.pretrain.epochs": _NON_NEGATIVE,
+    "training.phases.head": _NON_NEGATIVE,
+    "training.phases.last_rnn": _NON_NEGATIVE,
+    "training.phases.all_rnn": _NON_NEGATIVE,
+    "training.phases.all": _NON_NEGATIVE,
+    "training.verbose": Range(0, 2, note="or auto"),
+}
+
+
+def _is_numeric(kind) -> bool:
+    """True for an annotation that admits numbers (`int`, `float`, Optional / Union / tuple of them)."""
+    if kind in (int, float):
+        return True
+    return any(_is_numeric(item) for item in typing.get_args(kind) if item is not type(None))
+
+
+def numeric_keys() -> list[str]:
+    """Dotted keys of every numeric field of the config dataclasses (each needs a :data:`FIELD_RANGES` entry)."""
+    return [key for key, kind in _leaves(StaDNetConfig) if _is_numeric(kind)]
+
+
+def _field_value(config, key: str):
+    node = config
+    for part in key.split("."):
+        node = getattr(node, part)
+    return node
+
+
+def _check_ranges(config: StaDNetConfig) -> None:
+    """One-line `ValueError` for the first numeric field outside its :data:`FIELD_RANGES` range."""
+    for key, allowed in FIELD_RANGES.items():
+        value = _field_value(config, key)
+        if value is None or isinstance(value, str):  # null where Optional; choices (verbose: auto) are checked apart
+            continue
+        items = [(f"{key}[{index}]", item) for index, item in enumerate(value)] if isinstance(value, tuple) else [(key, value)]
+        for name, item in items:
+            if not allowed.contains(item):
+                raise ValueError(f"{name} must be {allowed.describe()}. Received: {item!r}")
+
+
 def _validate(config: StaDNetConfig) -> StaDNetConfig:
+    _check_ranges(config)
     training = config.training
     if training.strategy not in STRATEGIES:
         raise ValueError(
@@ -395,51 +532,22 @@ def _validate(config: StaDNetConfig) -> StaDNetConfig:
         raise ValueError(f"config key 'training.checkpoint.export' must be best or last. Received: {training.checkpoint.export!r}")
     if training.checkpoint.mode not in ("max", "min"):
         raise ValueError(f"config key 'training.checkpoint.mode' must be max or min. Received: {training.checkpoint.mode!r}")
-    for name in ("head", "last_rnn", "all_rnn", "all"):
-        if getattr(training.phases, name) < 0:
-            raise ValueError(f"config key 'training.phases.{name}' must be >= 0. Received: {getattr(training.phases, name)}")
-    if training.pretrain.epochs < 0 or training.pretrain.top_k < 1:
-        raise ValueError(
-            "config keys 'training.pretrain.epochs' >= 0 and 'training.pretrain.top_k' >= 1 expected. "
-            f"Received: epochs={training.pretrain.epochs}, top_k={training.pretrain.top_k}"
-        )
     if training.verbose not in (0, 1, 2, "auto"):
         raise ValueError(f"config key 'training.verbose' must be 0, 1, 2 or auto. Received: {training.verbose!r}")
-    if training.batch_size < 1:
-        raise ValueError(f"config key 'training.batch_size' must be >= 1. Received: {training.batch_size}")
     _validate_pipeline(config)
-    if not 0.0 <= config.data.validation_fraction < 1.0:
-        raise ValueError(
-            f"config key 'data.validation_fraction' must be in [0, 1). Received: {config.data.validation_fraction}"
-        )
     return config
 
 
 def _validate_pipeline(config: StaDNetConfig) -> None:
-    """Ranges of the `prepare` and `static_detector` sections."""
-    prepare, detector = config.prepare, config.static_detector
-    if prepare.crop_size < 75:
-        raise ValueError(f"config key 'prepare.crop_size' must be >= 75 (Inception V3). Received: {prepare.crop_size}")
-    if detector.input_size is not None and detector.input_size < 75:
-        raise ValueError(
-            f"config key 'static_detector.input_size' must be >= 75 (Inception V3) or null. Received: {detector.input_size}"
-        )
+    """Choices of the `prepare` section (its numeric ranges are in :data:`FIELD_RANGES`)."""
+    prepare = config.prepare
+    if isinstance(prepare.workers, str) and prepare.workers != "auto":
+        raise ValueError(f"prepare.workers must be an integer >= 1 or auto. Received: {prepare.workers!r}")
     if prepare.layout not in LAYOUTS:
         raise ValueError(f"config key 'prepare.layout' must be one of {', '.join(LAYOUTS)}. Received: {prepare.layout!r}")
-    for key, value, minimum in (
-        ("prepare.sequence_length", prepare.sequence_length, 1),
-        ("prepare.min_frames", prepare.min_frames, 1),
-        ("prepare.workers", prepare.workers, 1),
-        ("static_detector.epochs", detector.epochs, 0),
-        ("static_detector.batch_size", detector.batch_size, 1),
-        ("static_detector.embed_batch_size", detector.embed_batch_size, 1),
-        ("static_detector.frame_stride", detector.frame_stride, 1),
-        ("static_detector.bn_recalibration_batches", detector.bn_recalibration_batches, 0),
-    ):
-        if value < minimum:
-            raise ValueError(f"config key {key!r} must be >= {minimum}. Received: {value}")
-    if not detector.learning_rate > 0:
-        raise ValueError(f"config key 'static_detector.learning_rate' must be > 0. Received: {detector.learning_rate}")
+    if prepare.crop_encoding not in CROP_ENCODINGS:
+        raise ValueError(f"config key 'prepare.crop_encoding' must be one of {', '.join(CROP_ENCODINGS)}. "
+                         f"Received: {prepare.crop_encoding!r}")
 
 
 def detector_weights(value):
@@ -521,7 +629,10 @@ def load_config(name_or_path="demo", overrides=None) -> StaDNetConfig:
         return config_from_dict(apply_overrides({}, overrides))
     path = preset_path(name_or_path)
     try:
-        mapping = yaml.safe_load(path.read_text()) or {}
+        mapping = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+    except UnicodeDecodeError as error:
+        raise ValueError(f"{path}: the config is not UTF-8 text (byte {error.start} is 0x{error.object[error.start]:02x}). "
+                         f"Received: {path.name}") from None
     except yaml.YAMLError as error:
         raise ValueError(f"{path}: not valid YAML ({error}). Received: {path.name}") from None
     if not isinstance(mapping, dict):

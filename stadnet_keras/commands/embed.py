@@ -15,7 +15,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from stadnet_keras.commands.options import add_config_options, check_crop_size, features_crop_size, given_or, load_command_config
+from stadnet_keras.commands.options import (
+    add_config_options,
+    add_wait_option,
+    check_crop_size,
+    check_output_file,
+    features_crop_size,
+    given_or,
+    load_command_config,
+)
 
 
 def configure_parser(parser: argparse.ArgumentParser):
@@ -27,6 +35,10 @@ def configure_parser(parser: argparse.ArgumentParser):
     parser.add_argument("--batch-size", type=int, default=None,
                         help="frames per detector call (default: static_detector.embed_batch_size, 64)")
     parser.add_argument("--overwrite", action="store_true", help="recompute even if the output exists")
+    parser.add_argument("--restart", action="store_true",
+                        help="discard an unfinished OUT.partial of an earlier run (another detector, other features) "
+                             "instead of continuing it")
+    add_wait_option(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_config_options(parser)
 
@@ -35,9 +47,10 @@ def run(args) -> int:
     """Runs ``stadnet embed``; returns the exit status."""
     import keras
 
-    from stadnet_keras.data.embed import embed_features
+    from stadnet_keras.data.embed import embed_features, file_sha256
     from stadnet_keras.models.static_detector import static_class_names
 
+    check_output_file(args.out, "--out", "embeddings.h5")
     config = load_command_config(args)
     if not Path(args.detector).exists():
         raise FileNotFoundError(f"{args.detector}: static detector file not found")
@@ -53,6 +66,9 @@ def run(args) -> int:
         args.out,
         static_class_names=static_class_names(detector),
         detector_label=str(Path(args.detector).resolve()),
+        detector_fingerprint=file_sha256(args.detector),
+        restart=args.restart,
+        wait=args.wait,
         batch_size=given_or(args.batch_size, config.static_detector.embed_batch_size),
         overwrite=args.overwrite,
         progress=not args.no_progress,

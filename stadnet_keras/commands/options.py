@@ -42,6 +42,14 @@ def add_config_options(parser: argparse.ArgumentParser, config_help: str | None 
     )
 
 
+def add_wait_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--wait`` (stored as ``args.wait``): wait for another run holding the output's lock
+    (:class:`stadnet_keras.locks.OutputLock`) instead of stopping with the holder's pid."""
+    parser.add_argument("--wait", action="store_true",
+                        help="when another run is writing the same output (OUT.lock), wait for it to finish "
+                             "instead of stopping")
+
+
 def add_pose_format_option(parser: argparse.ArgumentParser) -> None:
     """Add ``--pose-format`` (stored as ``args.pose_format``): the format of the pose given with
     ``--pose-dir`` / ``--pose-root`` (:mod:`stadnet_keras.pose.formats`; NumPy only, no TensorFlow)."""
@@ -109,19 +117,13 @@ def features_crop_size(path) -> int:
     Raises:
         ValueError: not a readable features file.
     """
-    import h5py
+    from stadnet_keras.data.hdf5 import open_hdf5
 
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: features file not found. Received: a path that does not exist")
-    try:
-        with h5py.File(path, "r") as handle:
-            if "S" in handle.attrs:
-                return int(handle.attrs["S"])
-            if "left" in handle and handle["left"].ndim == 5:
-                return int(handle["left"].shape[2])
-    except OSError as error:
-        raise ValueError(f"{path}: not a readable HDF5 file. Received: {error}") from None
+    with open_hdf5(path, what="features file") as handle:
+        if "S" in handle.attrs:
+            return int(handle.attrs["S"])
+        if "left" in handle and handle["left"].ndim == 5:
+            return int(handle["left"].shape[2])
     raise ValueError(f"{path}: not a features file (no 'S' attribute, no (N, T, S, S, 3) 'left'). Received: no crop size")
 
 
@@ -159,3 +161,27 @@ def check_run_crop_size(args, config, detector_size: int, run) -> None:
     configured = config.static_detector.input_size or config.prepare.crop_size
     check_crop_size(configured, f"the config's {key}", detector_size, f"the static detector of {run}",
                     f"pass --set {key}={int(detector_size)} or leave --config out (the run's detector decides)")
+
+
+def check_output_file(path, option: str = "--out", example: str = "out.h5") -> None:
+    """An option that names a file to write must not name an existing folder.
+
+    Args:
+        path: the option's value (``None``: not given, nothing to check).
+        option: the option, for the message (``"--out"``, ``"--output"``, ``"--render"``).
+        example: a file name to suggest inside the folder.
+
+    Raises:
+        ValueError: one line naming the folder and a file name to give instead.
+
+    Example:
+    >>> check_output_file(None)
+    >>> check_output_file(".", "--out", "features.h5")
+    Traceback (most recent call last):
+    ...
+    ValueError: .: --out must name a file to write, but this is an existing folder; give a file name such as features.h5. Received: a directory
+    """
+    if path is None or not Path(path).is_dir():
+        return
+    raise ValueError(f"{path}: {option} must name a file to write, but this is an existing folder; give a file name "
+                     f"such as {Path(path) / example}. Received: a directory")

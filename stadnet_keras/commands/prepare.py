@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import argparse
 
-from stadnet_keras.commands.options import add_config_options, add_person_option, given_or, load_command_config
+from stadnet_keras.commands.options import (
+    add_config_options, add_person_option, add_wait_option, check_output_file, given_or, load_command_config,
+)
 
 
 def _workers(value: str):
@@ -79,7 +81,20 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--restart", action="store_true", help="discard finished videos of an earlier run")
     parser.add_argument("--keep-parts", action="store_true", help="keep OUT.parts/ (one file per video) after the videos are in OUT")
     parser.add_argument("--clean-parts", action="store_true", help=argparse.SUPPRESS)  # the default now; kept for old scripts
+    parser.add_argument("--keep-empty", action="store_true",
+                        help="keep videos with no person in any frame (all-zero samples; by default they fail with "
+                             "no_person in the failures CSV)")
+    parser.add_argument("--crop-encoding", choices=("lzf", "jpeg", "png"), default=None,
+                        help="hand crops stored as uint8 arrays (lzf), one JPEG or one PNG per crop "
+                             "(default: prepare.crop_encoding, lzf)")
+    parser.add_argument("--jpeg-quality", type=int, default=None,
+                        help="JPEG quality 1..100 of --crop-encoding jpeg (default: prepare.jpeg_quality, 90)")
+    parser.add_argument("--embed", metavar="DETECTOR",
+                        help="static detector .keras file: embed the crops as they are made and write an embeddings "
+                             "file for `stadnet train` (no crop is stored; frames per call: "
+                             "static_detector.embed_batch_size)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_wait_option(parser)
     add_person_option(parser)
     add_config_options(parser)
 
@@ -90,6 +105,8 @@ def run(args) -> int:
     from stadnet_keras.data.records import split_summary
     from stadnet_keras.pose.backends import BACKENDS
 
+    check_output_file(args.out, "--out", "features.h5")
+    check_output_file(args.failures, "--failures", "features.failures.csv")
     config = load_command_config(args)
     settings = config.prepare
     if settings.backend not in BACKENDS:
@@ -102,8 +119,13 @@ def run(args) -> int:
         sequence_length=given_or(args.sequence_length, settings.sequence_length),
         min_frames=given_or(args.min_frames, settings.min_frames), pose_root=args.pose_root,
         static_labels=args.static_labels, depth_weights=given_or(args.depth_weights, config.depth.weights),
-        person=args.person,
+        person=args.person, crop_encoding=given_or(getattr(args, "crop_encoding", None), settings.crop_encoding),
+        jpeg_quality=given_or(getattr(args, "jpeg_quality", None), settings.jpeg_quality),
     )
+    embedder = None
+    if getattr(args, "embed", None):
+        embedder = DetectorFile(args.embed)
+        prepare_config.embed = embedder.settings(config.static_detector.embed_batch_size, prepare_config.size)
     splits = ", ".join(f"{name} {count}" for name, count in split_summary(records).items())
     print(f"prepare: {len(records)} videos ({splits}), {len(class_names)} classes, {prepare_config.size}-px crops, "
           f"{prepare_config.sequence_length} frames")
@@ -112,6 +134,55 @@ def run(args) -> int:
                                                             if description.get("manifest") else ""))
     result = prepare_dataset(records, args.out, class_names, prepare_config, workers=given_or(args.workers, settings.workers),
                              shard=args.shard, restart=args.restart, failures_path=args.failures,
-                             description=description, progress=not args.no_progress, keep_parts=args.keep_parts)
+                             description=description, progress=not args.no_progress, keep_parts=args.keep_parts,
+                             keep_empty=args.keep_empty, wait=args.wait, embedder=embedder)
     print(result.summary())
     return 1 if result.failed and not args.allow_failures else 0
+
+
+class DetectorFile:
+    """The static detector of ``prepare --embed``, as the prepare workers receive it (picklable: a path).
+
+    Args:
+        path: the detector's ``.keras`` file (``stadnet train-static``).
+
+    Example:
+    >>> embedder = DetectorFile("static/static_detector.keras")  # doctest: +SKIP
+    >>> detector = embedder.load()                               # in each worker, once
+    """
+
+    def __init__(self, path):
+        from pathlib import Path
+
+        self.path = str(Path(path).resolve())
+        if not Path(self.path).is_file():
+            raise ValueError(f"{path}: static detector file not found (--embed). Received: a path that does not exist")
+
+    def load(self):
+        """The loaded detector (Keras, the models stage imported here, in the process that calls it; once)."""
+        if getattr(self, "_model", None) is None:
+            import keras
+
+            import stadnet_keras.models.static_detector  # noqa: F401  (registers StaticDetector)
+
+            self._model = keras.saving.load_model(self.path, safe_mode=True)
+        return self._model
+
+    def __getstate__(self):
+        return {"path": self.path}  # a worker loads its own copy
+
+    def settings(self, batch_size: int, crop_size: int) -> dict:
+        """``PrepareConfig.embed`` for this detector (loads it once here to read its widths and classes).
+
+        Raises:
+            ValueError: its input side differs from ``crop_size``.
+        """
+        from stadnet_keras.data.prepare_embed import embed_settings
+        from stadnet_keras.models.static_detector import static_class_names
+
+        detector = self.load()
+        size = int(detector.input_shape[1])
+        if size != int(crop_size):
+            raise ValueError(f"{self.path}: the detector takes {size}-px crops but prepare cuts {crop_size}-px crops; "
+                             f"give --size {size} (or --set prepare.crop_size={size}). Received: crop size {crop_size}")
+        return embed_settings(detector, self.path, static_class_names(detector), batch_size)

@@ -16,6 +16,10 @@ stadnet train --config demo --run runs/demo --embeddings embeddings.h5
 stadnet train --config chalearn --run runs/chalearn --set training.batch_size=64 --set training.strategy=mirrored
 stadnet train --run runs/chalearn --resume          # continues in the right phase and epoch
 ```
+
+One run at a time per run directory: ``train`` holds ``RUN.lock`` (:mod:`stadnet_keras.locks`);
+a second ``train`` on the same ``--run`` stops with the holder's pid, host and start
+time (exit 2), or waits for it with ``--wait``.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import argparse
 import shlex
 from pathlib import Path
 
-from stadnet_keras.commands.options import PROGRESS_CHOICES, add_config_options, add_progress_option
+from stadnet_keras.commands.options import PROGRESS_CHOICES, add_config_options, add_progress_option, add_wait_option
 from stadnet_keras.config import PRESETS
 
 
@@ -34,6 +38,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the run in --run from its last checkpoint")
     parser.add_argument("--embeddings", nargs="+", default=None, metavar="EMB.h5", help="embeddings HDF5 file(s)")
     add_progress_option(parser, "training.verbose")
+    add_wait_option(parser)
     add_config_options(parser, f"preset ({', '.join(PRESETS)}) or YAML file; with --resume, default: RUN/config.yaml")
 
 
@@ -85,7 +90,6 @@ def embeddings_provenance(embeddings) -> tuple[str | None, str | None]:
 def run(args) -> int:
     """Runs ``stadnet train``; returns the exit status."""
     from stadnet_keras.config import load_config
-    from stadnet_keras.training.trainer import train
 
     run_dir = Path(args.run)
     config_source = args.config
@@ -104,7 +108,10 @@ def run(args) -> int:
             config.data.static_detector = detector
             config.data.features = config.data.features or features
             print(f"train: static detector of the embeddings: {detector} (copied into {run_dir})", flush=True)
-    result = train(config, run_dir, resume=args.resume, embeddings=args.embeddings, command=command_line(args))
+    from stadnet_keras.training.trainer import train  # after the config: a bad value is reported at once
+
+    result = train(config, run_dir, resume=args.resume, embeddings=args.embeddings, command=command_line(args),
+                   wait=args.wait)
     last = result["history"][-1] if result["history"] else {}
     print(
         f"stadnet train: {run_dir}: {result['epoch']} epochs"

@@ -9,6 +9,8 @@ prepare:
   backend: mediapipe        # unused by the demo: the synthetic set ships its OpenPose JSON
   min_frames: 5
   workers: 1
+  crop_encoding: lzf          # ours: uint8 arrays, as the README's ablation (jpeg gave the same 75.0 % fused top-1, seed 7: results.md)
+  jpeg_quality: 90          # ours: PSNR 46.5 dB on real IsoGD crops at 224 px (benchmarks/project_isogd.py); jpeg only
 static_detector:
   input_size: null          # null = prepare.crop_size
   weights: none             # ours: from scratch on the synthetic crops (no download)
@@ -17,7 +19,7 @@ static_detector:
   learning_rate: 1.0e-3     #   430 s of a 607 s demo for the same end result
   run_eagerly: false
   embed_batch_size: 64
-  frame_stride: 2           # ours: neighbouring frames at 10 fps are near copies
+  frame_stride: 2           # ours: neighbouring frames at 10 fps are near copies (validation too; 3 lost 14 points)
   bn_recalibration_batches: 20   # ours: 640 crops are enough for the BatchNorm statistics
 depth:
   weights: null             # null = the shipped weights/depth

@@ -15,6 +15,8 @@ prepare:
   backend: mediapipe        # ours: MediaPipe Holistic when a video has no OpenPose JSON
   min_frames: 5             # ours
   workers: 4                # ours
+  crop_encoding: lzf          # ours: uint8 arrays (jpeg / png: one image per crop, see chalearn.yaml)
+  jpeg_quality: 90          # ours: PSNR 46.5 dB on real IsoGD crops at 224 px (benchmarks/project_isogd.py); jpeg only
 static_detector:
   input_size: null          # null = prepare.crop_size
   weights: imagenet         # the paper fine-tunes an ImageNet Inception V3 (§4)

@@ -69,9 +69,16 @@ def _contiguous(rows: np.ndarray) -> bool:
     return rows.size > 0 and bool(np.all(np.diff(rows) == 1))
 
 
+def _is_string(dataset) -> bool:
+    """A string dataset (variable-length bytes of encoded crops are not: they are copied as they are)."""
+    import h5py
+
+    return dataset.dtype.kind == "O" and h5py.check_string_dtype(dataset.dtype) is not None
+
+
 def _read_values(dataset, rows: np.ndarray) -> np.ndarray:
-    """``dataset[rows]`` for any order of rows (strings decoded)."""
-    view = dataset.asstr() if dataset.dtype.kind == "O" else dataset
+    """``dataset[rows]`` for any order of rows (strings decoded; encoded crops as their stored bytes)."""
+    view = dataset.asstr() if _is_string(dataset) else dataset
     if _contiguous(rows):
         return np.asarray(view[int(rows[0]) : int(rows[-1]) + 1])
     if dataset.ndim == 1:  # a small per-video column: read it whole once
@@ -80,7 +87,7 @@ def _read_values(dataset, rows: np.ndarray) -> np.ndarray:
 
 
 def _write_values(dataset, rows: np.ndarray, values: np.ndarray) -> None:
-    if dataset.dtype.kind == "O":
+    if _is_string(dataset):
         values = np.asarray([str(value) for value in values], dtype=object)
     if _contiguous(rows):
         dataset[int(rows[0]) : int(rows[-1]) + 1] = values

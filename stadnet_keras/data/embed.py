@@ -31,10 +31,22 @@ fixed chunks, and after each chunk is written the attribute ``done`` (number of
 samples finished, in file order) is updated and the file flushed. Rerunning the same
 command continues from ``done``; the finished file is renamed to ``OUT``. An existing
 ``OUT`` is left alone unless ``--overwrite``.
+
+**Fingerprinted.** The partial file records what it is made from: ``detector_sha256``
+(the detector file's SHA-256, or a digest of the loaded detector's weights) and
+``source_fingerprint`` (the features file's size and modification time). A rerun with
+another detector, or after the features file changed, refuses to continue it (one
+line; ``--restart`` discards it), so one file never mixes two detectors' outputs.
+
+**One run per output.** The run holds ``OUT.lock``
+(:class:`~stadnet_keras.locks.OutputLock`; ``wait`` waits for another holder), then
+removes the temporaries killed writes of ``OUT`` left, and an unreadable partial file
+(a kill in the middle of a flush); a readable partial is the journal and is continued.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -43,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stadnet_keras.data.crops_codec import crop_dataset
 from stadnet_keras.data.hdf5 import SampleFile, embeddings_writer, partial_path
 from stadnet_keras.io import atomic_path
 
@@ -121,8 +134,61 @@ def embed_frames(detector, images, present=None, batch_size=64):
     return embeddings, probabilities
 
 
+def file_sha256(path) -> str:
+    """``"sha256:<hex>"`` of a file's bytes (the detector a partial embeddings file was started with)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return f"sha256:{digest.hexdigest()}"
+
+
+def weights_sha256(model) -> str:
+    """``"weights-sha256:<hex>"`` of a loaded model's weights (names, shapes and values, in order)."""
+    digest = hashlib.sha256()
+    for weight in model.weights:
+        value = np.ascontiguousarray(np.asarray(weight))
+        digest.update(f"{weight.path}:{value.dtype.str}:{value.shape}".encode("utf-8"))
+        digest.update(value.tobytes())
+    return f"weights-sha256:{digest.hexdigest()}"
+
+
+def features_fingerprint(path) -> str:
+    """``"<size>:<mtime_ns>"`` of the features file (a partial file made from another version is refused)."""
+    status = os.stat(path)
+    return f"{status.st_size}:{status.st_mtime_ns}"
+
+
+def _check_partial_fingerprints(partial, wanted: dict) -> None:
+    """Refuse to continue ``partial`` when it was started from another detector or features file.
+
+    A partial without the attributes (an older version) is continued; an unreadable one is
+    removed (a run killed in the middle of a flush): it is started again.
+    """
+    import h5py
+
+    if not partial.exists():
+        return
+    try:
+        with h5py.File(partial, "r") as handle:
+            stored = {key: handle.attrs.get(key) for key in wanted}
+    except OSError:
+        print(f"embed: {partial}: unreadable unfinished file (a run killed while writing it); starting again")
+        partial.unlink()
+        return
+    what = {"detector_sha256": "another detector", "source_fingerprint": "another version of the features file"}
+    for key, value in wanted.items():
+        previous = stored[key]
+        previous = previous.decode("utf-8") if isinstance(previous, bytes) else previous
+        if previous is not None and str(previous) != str(value):
+            raise ValueError(
+                f"{partial}: this unfinished embeddings file was started with {what[key]}; rerun with --restart to "
+                f"discard it and start again. Received: {key} {value}, the file has {previous}"
+            )
+
+
 def _validate_features(source, path):
-    left, right = source["left"], source["right"]
+    left, right = crop_dataset(source, "left"), crop_dataset(source, "right")  # JPEG / PNG crops decoded
     if left.ndim != 5 or left.shape != right.shape or left.shape[-1] != 3:
         raise ValueError(
             f"{path}: 'left' and 'right' must both be (N, T, S, S, 3). "
@@ -145,7 +211,7 @@ def _embed_block(detector, source, start, stop, steps, size, batch_size):
             block[new_name] = source[name][start:stop]
     number, embedded = stop - start, 0
     for column, side in enumerate(("left", "right")):
-        flat = source[side][start:stop].reshape(number * steps, size, size, 3)
+        flat = crop_dataset(source, side)[start:stop].reshape(number * steps, size, size, 3)
         present = block["hand_present"][:, :, column].reshape(-1)
         embeddings, probabilities = embed_frames(detector, flat, present, batch_size)
         embedded += int(frames_to_embed(flat, present).sum())
@@ -165,6 +231,9 @@ def embed_features(
     progress=True,
     static_class_names=None,
     detector_label=None,
+    detector_fingerprint=None,
+    restart=False,
+    wait=False,
 ):
     """Writes the embeddings file of a features file (resumable; see the module docs).
 
@@ -189,6 +258,12 @@ def embed_features(
             (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
         detector_label: how the file names the detector, its ``detector`` provenance
             attribute (default: its model name; ``stadnet embed`` gives the file's path).
+        detector_fingerprint: what identifies the detector's weights, recorded as
+            ``detector_sha256`` (``stadnet embed``: :func:`file_sha256` of the file;
+            default :func:`weights_sha256` of ``detector``).
+        restart: discard a partial file of an earlier run instead of continuing it.
+        wait: when another run holds ``OUT``'s lock, wait for it (else
+            :class:`~stadnet_keras.locks.LockedError`).
 
     Returns:
         dict with ``path`` (``out_path``, or the partial file when stopped early),
@@ -198,7 +273,9 @@ def embed_features(
     Raises:
         ValueError: the features file fails :func:`~stadnet_keras.data.hdf5.check_file`
             (e.g. an older format without provenance), its crops do not fit the detector,
-            or a partial file was started from other inputs.
+            or a partial file was started from other inputs (another detector, another
+            version of the features file).
+        LockedError: another run is writing ``out_path``.
 
     Example:
     ```python
@@ -206,18 +283,31 @@ def embed_features(
     embed_features("features.h5", detector, "embeddings.h5")
     ```
     """
-    from tqdm.auto import tqdm
+    from stadnet_keras.locks import OutputLock
 
     features_path = Path(features_path)
     out_path = Path(out_path)
     if not features_path.exists():
         raise FileNotFoundError(f"{features_path}: features file not found")
+    with OutputLock(out_path, command="embed", wait=wait):
+        return _embed_locked(features_path, detector, out_path, batch_size, overwrite, stop_after, samples_per_chunk,
+                             progress, static_class_names, detector_label, detector_fingerprint, restart)
+
+
+def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, overwrite, stop_after, samples_per_chunk,
+                  progress, static_class_names, detector_label, detector_fingerprint, restart):
+    """:func:`embed_features` once ``out_path``'s lock is held."""
+    from tqdm.auto import tqdm
+
+    from stadnet_keras.locks import remove_leftover_temporaries
+
+    remove_leftover_temporaries(out_path)
     if out_path.exists() and not overwrite:
         with SampleFile(out_path) as finished:
             count = len(finished)
         return {"path": out_path, "complete": True, "done": count, "samples": count,
                 "frames_embedded": 0, "frames_absent": 0}
-    if overwrite and partial_path(out_path).exists():
+    if (overwrite or restart) and partial_path(out_path).exists():
         partial_path(out_path).unlink()
 
     if isinstance(detector, (str, os.PathLike)):
@@ -232,6 +322,9 @@ def embed_features(
     if batch_size < 1:
         raise ValueError(f"`batch_size` must be at least 1. Received: batch_size={batch_size}")
 
+    fingerprints = {"detector_sha256": detector_fingerprint or weights_sha256(detector),
+                    "source_fingerprint": features_fingerprint(features_path)}
+    _check_partial_fingerprints(partial_path(out_path), fingerprints)
     frames_embedded = frames_absent = 0
     with SampleFile(features_path, kind="features") as features:
         source = features.handle
@@ -246,6 +339,9 @@ def embed_features(
             detector=detector_label, source_features=str(features_path.resolve()),
             static_labels=all(name in source for name in RENAMED_DATASETS), resumable=True,
         )
+        for key, value in fingerprints.items():
+            writer.set_attr(key, value)
+        writer.file.flush()
         chunk = int(samples_per_chunk or max(1, math.ceil(2 * batch_size / steps)))
         done = start_done = writer.done
         try:

@@ -58,6 +58,7 @@ partial file when interrupted and continues it when opened again.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 from pathlib import Path
@@ -65,6 +66,9 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from stadnet_keras.data.crops_codec import (
+    DEFAULT_JPEG_QUALITY, create_crop_dataset, crop_dataset, crop_dtype, dataset_shape, encode_crops, parse_crop_dtype,
+)
 from stadnet_keras.data.records import STATIC_CLASS_NAMES
 from stadnet_keras.data.sequences import SEQUENCE_LENGTH, valid_mask
 from stadnet_keras.io import publish, temporary_beside
@@ -102,10 +106,16 @@ def _shared_fields(sequence_length: int, pose_dim: int) -> dict:
     }
 
 
-def features_schema(sequence_length: int, size: int, pose_dim: int = POSE_DIM, static_labels: bool = False) -> dict:
-    """``{name: (per-sample shape, dtype)}`` of a features file (``"str"`` for strings)."""
+def features_schema(sequence_length: int, size: int, pose_dim: int = POSE_DIM, static_labels: bool = False,
+                    crop_encoding: str = "lzf", jpeg_quality: int = DEFAULT_JPEG_QUALITY) -> dict:
+    """``{name: (per-sample shape, dtype)}`` of a features file (``"str"`` for strings).
+
+    ``crop_encoding`` ``"jpeg"`` / ``"png"`` stores each crop as an image
+    (:mod:`stadnet_keras.data.crops_codec`; dtype ``"jpeg:<quality>"`` / ``"png"``).
+    """
     T, S = int(sequence_length), int(size)
-    schema = {"left": ((T, S, S, 3), "u1"), "right": ((T, S, S, 3), "u1"), **_shared_fields(T, pose_dim)}
+    crops = crop_dtype(crop_encoding, jpeg_quality)
+    schema = {"left": ((T, S, S, 3), crops), "right": ((T, S, S, 3), crops), **_shared_fields(T, pose_dim)}
     if static_labels:
         schema["static_left"] = ((T,), "i2")
         schema["static_right"] = ((T,), "i2")
@@ -243,6 +253,9 @@ class SampleFileWriter:
             if dtype == "str":
                 self.file.create_dataset(name, shape=full, dtype=h5py.string_dtype("utf-8"))
                 continue
+            if parse_crop_dtype(dtype) is not None:  # one JPEG / PNG per crop (crops_codec)
+                create_crop_dataset(self.file, name, self.num_samples, shape, dtype)
+                continue
             nbytes = int(np.prod(shape, dtype=np.int64)) * np.dtype(dtype).itemsize
             per_chunk = 1 if len(shape) else max(1, min(self.num_samples, 65536 // max(nbytes, 1)))
             chunks = (max(1, min(per_chunk, self.num_samples)),) + tuple(shape) if self.num_samples else None
@@ -266,7 +279,7 @@ class SampleFileWriter:
         problem = None
         for name, (shape, _dtype) in self.schema.items():
             expected = (self.num_samples,) + tuple(shape)
-            found = self.file[name].shape if name in self.file else None
+            found = dataset_shape(self.file[name]) if name in self.file else None
             if found != expected:
                 problem = f"dataset {name!r} of shape {found}, expected {expected}"
                 break
@@ -326,7 +339,11 @@ class SampleFileWriter:
                     f"{self.path}: sample {start} field {name!r} must have shape {tuple(shape)} per sample "
                     f"({count} samples). Received: {array.shape}"
                 )
-            self.file[name][start:stop] = array.astype(dtype, copy=False)
+            encoded = parse_crop_dtype(dtype)
+            if encoded is not None:
+                self.file[name][start:stop] = encode_crops(array.astype(np.uint8, copy=False), *encoded)
+            else:
+                self.file[name][start:stop] = array.astype(dtype, copy=False)
         self.written[start:stop] = True
         if self.resumable:
             self.file.attrs["done"] = self.done
@@ -529,6 +546,30 @@ def embeddings_writer(
     >>> attrs = read_attributes("features.h5")  # doctest: +SKIP
     >>> writer = embeddings_writer("embeddings.h5", 10, attrs, embedding_dim=1024, detector="static.keras")  # doctest: +SKIP
     """
+    schema, attrs = embeddings_layout(path, features_attrs, embedding_dim, num_static, config,
+                                      static_class_names=static_class_names, detector=detector,
+                                      source_features=source_features, static_labels=static_labels)
+    return SampleFileWriter(path, schema, num_samples, attrs=attrs, compression=compression, resumable=resumable,
+                            identity=_EMBEDDINGS_IDENTITY)
+
+
+def embeddings_layout(
+    path,
+    features_attrs: Mapping,
+    embedding_dim: int = EMBEDDING_DIM,
+    num_static: int | None = None,
+    config: Mapping | None = None,
+    *,
+    static_class_names: Sequence[str] | None = None,
+    detector: str = "",
+    source_features: str = "",
+    static_labels: bool = False,
+) -> tuple[dict, dict]:
+    """``(schema, attributes)`` of an embeddings file, as :func:`embeddings_writer` writes it (same arguments).
+
+    ``stadnet prepare --embed`` writes its store with them, so its output is the file
+    ``stadnet embed`` would have written.
+    """
     origin = provenance(features_attrs, features_attrs.get("source_features") or "the features file", kind="features")
     feature_names = list(features_attrs.get("static_class_names") or STATIC_CLASS_NAMES)
     if static_class_names is None:
@@ -554,8 +595,7 @@ def embeddings_writer(
         attrs["static_label_class_names"] = feature_names
     pose_dim = int(np.size(features_attrs["pose_mean"])) if "pose_mean" in features_attrs else POSE_DIM
     schema = embeddings_schema(features_attrs["T"], embedding_dim, num_static, pose_dim, static_labels=static_labels)
-    return SampleFileWriter(path, schema, num_samples, attrs=attrs, compression=compression, resumable=resumable,
-                            identity=_EMBEDDINGS_IDENTITY)
+    return schema, attrs
 
 
 # --------------------------------------------------------------------------- reading
@@ -578,9 +618,64 @@ def decode_attributes(raw) -> dict:
     return result
 
 
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
+
+
+def open_hdf5(path, mode: str = "r", required: Sequence[str] | str = (), what: str = "HDF5 file"):
+    """Open an HDF5 file for reading; every reader of features / embeddings files goes through it.
+
+    A missing path, a file that is not HDF5, a truncated or corrupt one, and (with
+    ``required``) one that lacks a dataset become one-line ``ValueError`` naming the file,
+    instead of h5py's ``OSError`` / ``KeyError`` tracebacks.
+
+    Args:
+        path: the file.
+        mode: h5py mode (``"r"`` or ``"r+"``).
+        required: dataset names the file must hold, or ``"schema"``: those of its
+            ``kind`` (:data:`REQUIRED_FEATURES` / :data:`REQUIRED_EMBEDDINGS`).
+        what: what the file should be, for the messages (``"features file"``).
+
+    Returns:
+        The open ``h5py.File`` (close it, or use it in a ``with`` block).
+
+    Raises:
+        ValueError: ``{path}: ... is not a readable HDF5 file (truncated or corrupt?) ...
+            Received: {h5py's reason}``, ``HDF5 file not found`` or ``missing datasets``.
+
+    Example:
+    >>> with open_hdf5("features.h5", required="schema", what="features file") as handle:  # doctest: +SKIP
+    ...     labels = handle["label"][...]
+    """
+    path = Path(path)
+    if not path.is_file():
+        kind = "a folder" if path.is_dir() else "a path that does not exist"
+        raise ValueError(f"{path}: {what} not found (expected an HDF5 file written by stadnet-keras). Received: {kind}")
+    try:
+        handle = _h5py().File(path, mode)
+    except OSError as error:
+        raise ValueError(
+            f"{path}: this {what} is not a readable HDF5 file (truncated or corrupt? {path.stat().st_size} bytes); "
+            f"write it again with the command that made it. Received: {_first_line(error)}"
+        ) from None
+    if required:
+        if isinstance(required, str):
+            kind = handle.attrs.get("kind")
+            kind = kind.decode("utf-8") if isinstance(kind, bytes) else kind
+            required = REQUIRED_EMBEDDINGS if kind == "embeddings" else REQUIRED_FEATURES
+        missing = [name for name in required if name not in handle]
+        if missing:
+            present = sorted(handle.keys())
+            handle.close()
+            raise ValueError(f"{path}: this {what} lacks the datasets {missing} (truncated or written by another "
+                             f"program?). Received: datasets {present}")
+    return handle
+
+
 def read_attributes(path) -> dict:
     """The decoded attributes of a features or embeddings file."""
-    with _h5py().File(path, "r") as handle:
+    with open_hdf5(path) as handle:
         return decode_attributes(handle.attrs)
 
 
@@ -629,14 +724,7 @@ def check_file(path, kind: str | None = None) -> dict:
     older format names the command that rewrites it).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"{path}: HDF5 file not found. Received: a path that does not exist")
-    h5py = _h5py()
-    try:
-        handle = h5py.File(path, "r")
-    except OSError as error:
-        raise ValueError(f"{path}: not a readable HDF5 file. Received: {error}")
-    with handle:
+    with open_hdf5(path, what=f"{kind} file" if kind else "HDF5 file") as handle:
         attrs = decode_attributes(handle.attrs)
         file_kind = attrs.get("kind")
         if kind is not None and file_kind != kind:
@@ -655,7 +743,52 @@ def check_file(path, kind: str | None = None) -> dict:
         for key in ("pose_mean", "pose_std", "class_names", "T"):
             if key not in attrs:
                 raise ValueError(f"{path}: missing attribute {key!r}. Received: {sorted(attrs)}")
+        with _readable(path, "label", "every sample"):
+            labels = handle["label"][...]
+        check_labels(labels, len(attrs["class_names"] or []), path)
         return attrs
+
+
+def check_labels(labels, num_classes: int, path="the file") -> None:
+    """Every label must be ``-1`` (unknown) or a class index ``0..num_classes - 1``.
+
+    Args:
+        labels: ``(N,)`` integer labels of a file.
+        num_classes: the length of its ``class_names`` (0: no names, only ``>= -1`` is checked).
+        path: the file, for the message.
+
+    Raises:
+        ValueError: one line naming the file, the first bad sample, its label and the class count.
+
+    Example:
+    >>> check_labels([0, 2, -1], 3)
+    >>> check_labels([0, 3, 5], 3, "embeddings.h5")
+    Traceback (most recent call last):
+    ...
+    ValueError: embeddings.h5: sample 1 has label 3, but labels must be -1 (unknown) or 0..2 (the 3 class_names); 2 of 3 samples are out of range. Received: label 3
+    """
+    labels = np.asarray(labels, np.int64).reshape(-1)
+    bad = labels < -1
+    if num_classes > 0:
+        bad |= labels >= int(num_classes)
+    if not bad.any():
+        return
+    first = int(np.flatnonzero(bad)[0])
+    allowed = f"0..{int(num_classes) - 1} (the {int(num_classes)} class_names)" if num_classes > 0 else "0 or more"
+    raise ValueError(
+        f"{path}: sample {first} has label {int(labels[first])}, but labels must be -1 (unknown) or {allowed}; "
+        f"{int(bad.sum())} of {labels.size} samples are out of range. Received: label {int(labels[first])}"
+    )
+
+
+@contextlib.contextmanager
+def _readable(path, name: str, where: str):
+    """Turn h5py's ``OSError`` while reading dataset ``name`` into one line naming the file and the rows."""
+    try:
+        yield
+    except OSError as error:
+        raise ValueError(f"{path}: dataset {name!r} ({where}) is not readable (truncated or corrupt file?); write it "
+                         f"again with the command that made it. Received: {_first_line(error)}") from None
 
 
 def _column(name: str, doc: str) -> property:
@@ -692,9 +825,7 @@ class SampleFile:
         if self._handle is None:
             if self.kind is not None:
                 self._cache["attrs"] = check_file(self.path, kind=self.kind)
-            elif not self.path.is_file():
-                raise ValueError(f"{self.path}: HDF5 file not found. Received: a path that does not exist")
-            self._handle = _h5py().File(self.path, "r")
+            self._handle = open_hdf5(self.path, what=f"{self.kind} file" if self.kind else "HDF5 file")
         return self._handle
 
     @property
@@ -711,7 +842,8 @@ class SampleFile:
         """A whole small per-video dataset (``label``, ``length``, ``split``, ``video``, ``fps``)."""
         if name not in self._cache:
             dataset = self.handle[name]
-            self._cache[name] = dataset.asstr()[...] if dataset.dtype.kind == "O" else dataset[...]
+            with _readable(self.path, name, "every sample"):
+                self._cache[name] = dataset.asstr()[...] if dataset.dtype.kind == "O" else dataset[...]
         return self._cache[name]
 
     labels = _column("label", "``(N,)`` 0-based labels, -1 unknown.")
@@ -746,8 +878,9 @@ class SampleFile:
         """``{field: array}`` of sample ``index``."""
         result = {}
         for name in fields:
-            dataset = self.handle[name]
-            value = dataset[int(index)]
+            dataset = crop_dataset(self.handle, name)  # encoded crops decoded
+            with _readable(self.path, name, f"sample {int(index)}"):
+                value = dataset[int(index)]
             if isinstance(value, bytes):
                 value = value.decode("utf-8")
             result[name] = value
@@ -766,19 +899,20 @@ class SampleFile:
         for name in fields:
             if name not in self.handle:
                 raise ValueError(f"{self.path}: no dataset {name!r}. Received: datasets {sorted(self.handle.keys())}")
-            dataset = self.handle[name]
+            dataset = crop_dataset(self.handle, name)  # encoded crops decoded, only the rows asked for
             if dataset.dtype.kind == "O":
                 dataset = dataset.asstr()
             if indices.size == 0:
                 result[name] = np.asarray(dataset[0:0])
                 continue
             start, stop = int(indices[0]), int(indices[-1]) + 1
-            if stop - start == indices.size:
-                result[name] = np.asarray(dataset[start:stop])
-            elif stop - start <= 4 * indices.size:
-                result[name] = np.asarray(dataset[start:stop])[indices - start]
-            else:
-                result[name] = np.asarray(dataset[indices.tolist()])
+            with _readable(self.path, name, f"samples {start}..{stop - 1}"):
+                if stop - start == indices.size:
+                    result[name] = np.asarray(dataset[start:stop])
+                elif stop - start <= 4 * indices.size:
+                    result[name] = np.asarray(dataset[start:stop])[indices - start]
+                else:
+                    result[name] = np.asarray(dataset[indices.tolist()])
         return result
 
     def close(self) -> None:
@@ -796,9 +930,10 @@ class SampleFile:
 
 def read_all(path) -> dict:
     """Every dataset and the attributes of a (small) file, for tests and inspection."""
-    with _h5py().File(path, "r") as handle:
+    with open_hdf5(path) as handle:
         data = {}
-        for name, dataset in handle.items():
+        for name in handle:
+            dataset = crop_dataset(handle, name)  # encoded crops decoded
             data[name] = dataset.asstr()[...] if dataset.dtype.kind == "O" else dataset[...]
         data["attrs"] = decode_attributes(handle.attrs)
     return data

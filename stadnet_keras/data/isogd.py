@@ -33,12 +33,13 @@ Reference:
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from stadnet_keras.data.records import VideoRecord, check_unique, top_classes_subset
+from stadnet_keras.data.records import VideoRecord, check_unique, read_text_file, top_classes_subset
 
 NUM_CLASSES = 249
 #: Class names of IsoGD: the official labels as strings, index = 0-based label.
@@ -83,7 +84,7 @@ def read_isogd_list(
     split = split or path.name.split("_")[0].split(".")[0]
     records: list[VideoRecord] = []
     labelled: bool | None = None
-    with open(path, "r", encoding="utf-8-sig") as handle:
+    with io.StringIO(read_text_file(path, "IsoGD list file")) as handle:
         for number, line in enumerate(handle, start=1):
             text = line.strip()
             if not text or text.startswith("#"):

@@ -45,7 +45,14 @@ import re
 from pathlib import Path
 from typing import Sequence
 
-from stadnet_keras.data.records import DEFAULT_HOLDOUT, VIDEO_SUFFIXES, VideoRecord, assign_splits, check_unique
+from stadnet_keras.data.records import (
+    DEFAULT_HOLDOUT,
+    VIDEO_SUFFIXES,
+    VideoRecord,
+    assign_splits,
+    check_unique,
+    read_text_file,
+)
 from stadnet_keras.io import atomic_write_text
 
 COLUMNS = ("video", "label", "split", "subject", "pose_dir")
@@ -76,7 +83,7 @@ def parse_class_names(value) -> list[str] | None:
             path = Path(value[1:])
             if not path.is_file():
                 raise ValueError(f"{path}: class list file not found. Received: {value!r}")
-            names = [line.strip() for line in path.read_text(encoding="utf-8").splitlines()]
+            names = [line.strip() for line in read_text_file(path, "class list file").splitlines()]
             names = [name for name in names if name and not name.startswith("#")]
         else:
             names = [name.strip() for name in value.split(",") if name.strip()]
@@ -121,7 +128,7 @@ def load_manifest(
     if unknown_labels not in ("error", "keep"):
         raise ValueError(f"unknown_labels must be 'error' or 'keep'. Received: {unknown_labels!r}")
     root = Path(root) if root is not None else path.parent
-    text = path.read_text(encoding="utf-8-sig")
+    text = read_text_file(path, "manifest")
     reader = csv.reader(io.StringIO(text))
     try:
         header = [cell.strip() for cell in next(reader)]

@@ -10,6 +10,11 @@ agree (:mod:`stadnet_keras.data.chunks`: nothing decoded), and recomputes ``pose
 Failure lists next to the shards (``<shard>.failures.csv``) are concatenated into
 ``<out>.failures.csv``.
 
+A video may be in the inputs once: one that two inputs (or one input twice) hold is
+refused with a line naming both files. The run holds ``OUT.lock``
+(:class:`~stadnet_keras.locks.OutputLock`) and removes the temporaries killed merges of
+``OUT`` left.
+
 Example:
     ``stadnet merge --out features.h5 features.shard-*-of-4.h5``
 """
@@ -22,7 +27,8 @@ from typing import Sequence
 import numpy as np
 
 from stadnet_keras.data.chunks import copy_rows
-from stadnet_keras.data.hdf5 import SampleFileWriter, decode_attributes
+from stadnet_keras.data.crops_codec import parse_crop_dtype, schema_entry
+from stadnet_keras.data.hdf5 import SampleFileWriter, decode_attributes, open_hdf5
 
 _SAME = ("kind", "format_version", "T", "S", "layout", "config", "class_names", "static_class_names")
 
@@ -30,12 +36,36 @@ _SAME = ("kind", "format_version", "T", "S", "layout", "config", "class_names", 
 def _schema(handle) -> dict:
     schema = {}
     for name, dataset in handle.items():
+        encoded = schema_entry(dataset)  # JPEG / PNG crops: copied as their stored bytes
+        if encoded is not None:
+            schema[name] = encoded
+            continue
         dtype = "str" if dataset.dtype.kind == "O" else dataset.dtype.str.lstrip("<>|=")
         schema[name] = (tuple(dataset.shape[1:]), dtype)
     return schema
 
 
-def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
+def check_no_duplicates(handles, paths) -> None:
+    """Raise when a video is in two inputs (or twice in one): every sample is merged once.
+
+    Raises:
+        ValueError: one line naming the video and both files.
+    """
+    seen: dict[str, int] = {}
+    for index, handle in enumerate(handles):
+        if "video" not in handle:
+            continue
+        for video in handle["video"].asstr()[...].tolist():
+            if video in seen:
+                where = (f"twice in {paths[index]}" if seen[video] == index
+                         else f"in {paths[index]}, given twice" if Path(paths[seen[video]]) == Path(paths[index])
+                         else f"in both {paths[seen[video]]} and {paths[index]}")
+                raise ValueError(f"merge: video {video} is {where}; each sample may be merged once (a shard given "
+                                 f"twice, or overlapping runs?). Received: a duplicate sample")
+            seen[video] = index
+
+
+def merge_files(inputs: Sequence, out, compression="inputs", wait: bool = False) -> Path:
     """Merge shard files into ``out`` (see the module docstring); returns ``out``.
 
     Args:
@@ -44,6 +74,8 @@ def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
         compression: of the large arrays: ``"inputs"`` (default: as the first input's
             largest per-sample array, so samples are copied as their stored chunks),
             ``"lzf"``, ``"gzip"`` or ``None``.
+        wait: when another run holds ``out``'s lock, wait for it (else
+            :class:`~stadnet_keras.locks.LockedError`).
 
     Returns:
         ``out``.
@@ -51,19 +83,28 @@ def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
     Example:
     >>> merge_files(["features.shard-1-of-2.h5", "features.shard-2-of-2.h5"], "features.h5")  # doctest: +SKIP
     """
-    import h5py
-
-    from stadnet_keras.data.prepare import default_failures_path, read_failures, write_failures
+    from stadnet_keras.locks import OutputLock
 
     paths = [Path(path) for path in inputs]
     if not paths:
         raise ValueError("merge needs at least one input file. Received: none")
+    with OutputLock(out, command="merge", wait=wait):
+        return _merge_locked(paths, Path(out), compression)
+
+
+def _merge_locked(paths: list[Path], out: Path, compression) -> Path:
+    """:func:`merge_files` once ``out``'s lock is held."""
+    from stadnet_keras.data.prepare import default_failures_path, read_failures, write_failures
+    from stadnet_keras.locks import remove_leftover_temporaries
+
+    for leftover in (out, default_failures_path(out)):  # what killed merges of this output left
+        remove_leftover_temporaries(leftover)
     handles = []
     try:
         for path in paths:
             if not path.is_file():
                 raise ValueError(f"{path}: shard file not found. Received: a path that does not exist")
-            handles.append(h5py.File(path, "r"))
+            handles.append(open_hdf5(path, required="schema", what="shard file"))
         attributes = [decode_attributes(handle.attrs) for handle in handles]
         shards = [attrs.get("shard") for attrs in attributes]
         if any(shard is not None for shard in shards):
@@ -79,6 +120,7 @@ def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
             order = sorted(range(len(paths)), key=lambda i: parsed[i][0])
         else:
             order = list(range(len(paths)))
+        check_no_duplicates([handles[i] for i in order], [paths[i] for i in order])
         first = order[0]
         schema = _schema(handles[first])
         for i in order[1:]:
@@ -96,7 +138,7 @@ def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
         if fps_values.size:
             attrs["fps"] = float(np.median(fps_values.astype(np.float64)))
         if compression == "inputs":  # as the first input's largest per-sample array (the others follow its rule)
-            largest = max((name for name in schema if schema[name][1] != "str"),
+            largest = max((name for name in schema if schema[name][1] != "str" and not parse_crop_dtype(schema[name][1])),
                           key=lambda name: int(np.prod(schema[name][0], dtype=np.int64)) * np.dtype(schema[name][1]).itemsize)
             compression = handles[first][largest].compression
         writer = SampleFileWriter(out, schema, total, attrs=attrs, compression=compression)
@@ -110,7 +152,8 @@ def merge_files(inputs: Sequence, out, compression="inputs") -> Path:
         except BaseException:
             writer.abort()
             raise
-        if attributes[first].get("kind") == "embeddings":
+        embedded_by_prepare = bool(((attributes[first].get("config") or {}).get("prepare") or {}).get("embed"))
+        if attributes[first].get("kind") == "embeddings" and not embedded_by_prepare:  # prepare --embed: recomputed
             writer.close(pose_statistics=(attributes[first]["pose_mean"], attributes[first]["pose_std"]))
         else:
             writer.close()

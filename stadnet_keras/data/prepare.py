@@ -32,13 +32,24 @@ Resumable: a rerun with the same settings skips the videos already in the store,
 part, or in an ``OUT`` made with the same settings (its rows are copied, not
 recomputed), retries failed ones, and gives the same file as an uninterrupted run, also
 after ``kill -9``. Settings that change features are refused while the work folder, the
-store or ``OUT`` hold videos prepared otherwise (``--restart`` discards them).
+store or ``OUT`` hold videos prepared otherwise (``--restart`` discards them). Each row
+records what it was made from, the video's size and modification time
+(``video_fingerprint``, :func:`video_fingerprint`): a video replaced since it was
+prepared is prepared again (and the run says so), never reused.
+
+One run per output: the run holds ``OUT.lock`` (:class:`stadnet_keras.locks.OutputLock`)
+from before it touches the work folder to the end; a second run on the same ``OUT``
+stops with one line naming the holder (``wait=True`` / ``--wait`` waits instead). The
+holder then removes what interrupted runs of ``OUT`` left: temporaries of atomic writes
+beside ``OUT`` and its failures CSV, and in the work folder. Worker processes end when
+the main process dies, even by ``kill -9`` (:func:`die_with_parent`).
 
 Failures never stop the batch: each is a row ``video,label,split,reason,message`` in
 ``failures.csv`` (default ``<OUT without .h5>.failures.csv``), reasons
 ``video_missing``, ``video_unreadable``, ``too_short``, ``pose_missing``,
 ``pose_invalid``, ``pose_too_short``, ``unknown_label`` (a label outside the known
-classes), ``static_labels``, ``error``. The run ends with a summary line
+classes), ``static_labels``, ``no_person`` (no person in any frame: an all-zero sample;
+``keep_empty`` / ``--keep-empty`` keeps it), ``error``. The run ends with a summary line
 ``done / skipped / failed`` and exits 1 when anything failed, unless
 ``--allow-failures``.
 
@@ -78,7 +89,7 @@ from stadnet_keras.io import atomic_write_text
 
 FAILURE_REASONS = (
     "video_missing", "video_unreadable", "too_short", "pose_missing", "pose_invalid", "pose_too_short",
-    "unknown_label", "static_labels", "error",
+    "unknown_label", "static_labels", "no_person", "error",
 )
 
 
@@ -109,6 +120,13 @@ class PrepareConfig:
             ``"largest"``, ``"left"``, ``"right"`` or the rank from the image's left (the
             MediaPipe backend's ``person``, ``None`` = full frame without a choice; with
             OpenPose JSON the tracking's choice).
+        crop_encoding: how the hand crops are stored: ``"lzf"`` (arrays), ``"jpeg"`` or
+            ``"png"`` (one image per crop, :mod:`stadnet_keras.data.crops_codec`).
+        jpeg_quality: JPEG quality 1..100 of ``crop_encoding="jpeg"``.
+        embed: ``prepare --embed``: the static detector that embeds the crops as they are
+            made (``detector`` path, ``sha256``, ``batch_size``, ``embedding_dim``,
+            ``num_static``, ``static_class_names``; :func:`~stadnet_keras.data.prepare_embed.embed_settings`);
+            the output is then an embeddings file and no crop is stored. ``None``: a features file.
     """
 
     size: int = 224
@@ -121,8 +139,14 @@ class PrepareConfig:
     filter: dict = dataclasses.field(default_factory=dict)
     mediapipe: dict = dataclasses.field(default_factory=dict)
     person: str | int | None = "center"
+    crop_encoding: str = "lzf"
+    jpeg_quality: int = 90
+    embed: dict | None = None
 
     def __post_init__(self):
+        from stadnet_keras.data.crops_codec import check_encoding
+
+        check_encoding(self.crop_encoding, self.jpeg_quality)  # a one-line ValueError for a bad encoding / quality
         if int(self.size) < 75:
             raise ValueError(f"--size must be at least 75 (Inception V3). Received: {self.size}")
         if self.layout not in ("paper", "released"):
@@ -139,7 +163,16 @@ class PrepareConfig:
             self.person = check_person(self.person)
 
     def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        """The settings as JSON values; the crop encoding and ``embed`` only where they are not the default
+        (``lzf``, no embedding), so files prepared before these settings existed keep their settings."""
+        settings = json.loads(json.dumps(dataclasses.asdict(self)))
+        if settings["crop_encoding"] != "jpeg":
+            del settings["jpeg_quality"]
+        if settings["crop_encoding"] == "lzf":
+            del settings["crop_encoding"]
+        if settings["embed"] is None:
+            del settings["embed"]
+        return settings
 
 
 def _size(count: float) -> str:
@@ -215,6 +248,30 @@ def _static_label_arrays(config: PrepareConfig, record: VideoRecord, frames: int
     return labels[:frames, 0], labels[:frames, 1]
 
 
+def video_fingerprint(path) -> np.ndarray:
+    """``(2,) int64``: the video file's size in bytes and modification time in ns (``[0, 0]``: no file).
+
+    What a prepared row was made from: a row, a part or an earlier output whose
+    fingerprint differs from the video's now is prepared again.
+
+    Example:
+    >>> video_fingerprint("missing.avi").tolist()
+    [0, 0]
+    """
+    try:
+        status = os.stat(path)
+    except OSError:
+        return np.zeros(2, np.int64)
+    return np.array([status.st_size, status.st_mtime_ns], np.int64)
+
+
+def has_person(sequence) -> bool:
+    """Whether any keypoint of ``sequence`` (body or hands) is found in any frame."""
+    fields = ("body", "hand_left", "hand_right", "pose_hand_left", "pose_hand_right")
+    return any(getattr(sequence, name, None) is not None and bool((np.asarray(getattr(sequence, name))[..., 2] > 0).any())
+               for name in fields)
+
+
 class VideoProcessor:
     """Turns one :class:`VideoRecord` into padded per-video arrays (one per process).
 
@@ -222,12 +279,15 @@ class VideoProcessor:
         config: the :class:`PrepareConfig`.
         depth_estimators: object with ``.predict(body_ref)``; ``None`` loads
             ``load_depth_estimators(config.depth_weights)`` on first use.
+        keep_empty: keep a video in which no person is found in any frame (an all-zero
+            sample) instead of failing it with ``no_person``.
     """
 
-    def __init__(self, config: PrepareConfig, depth_estimators=None):
+    def __init__(self, config: PrepareConfig, depth_estimators=None, keep_empty: bool = False):
         self.config = config
         self._depth = depth_estimators
         self._backend = None
+        self.keep_empty = bool(keep_empty)
 
     @property
     def depth(self):
@@ -281,6 +341,7 @@ class VideoProcessor:
         path = record.path
         if not path.is_file():
             raise VideoFailure("video_missing", f"{path}: video file not found")
+        fingerprint = video_fingerprint(path)  # before reading: a file replaced meanwhile is redone next run
         try:
             frames, info = read_video(path, min_frames=1)
         except ValueError as error:
@@ -289,6 +350,9 @@ class VideoProcessor:
         if count < config.min_frames:
             raise VideoFailure("too_short", f"{path}: {count} decodable frames, fewer than {config.min_frames}")
         sequence = self.pose(record, frames, info.fps)
+        if not self.keep_empty and not has_person(sequence):
+            raise VideoFailure("no_person", f"{path}: no person found in any of {count} frames "
+                                            "(an all-zero sample; --keep-empty keeps such videos)")
         static = _static_label_arrays(config, record, count) if config.static_labels else None
         features = video_features(frames, sequence, self.depth, size=config.size, layout=config.layout,
                                   filter_kwargs=config.filter or None)
@@ -303,6 +367,7 @@ class VideoProcessor:
             "length": np.int64(count),
             "fps": np.float32(info.fps),
             "video": np.array(record.video),
+            "video_fingerprint": fingerprint,
         }
         if static is not None:
             result["static_left"] = pad_or_trim(static[0].astype(np.int16), T, fill=-1)
@@ -378,7 +443,7 @@ def open_parts(out, config: PrepareConfig, restart: bool = False) -> Path:
                 path.unlink()
     check_earlier_work(out, config, output=not restart)
     parts.mkdir(parents=True, exist_ok=True)
-    for stale in parts.glob(".*.tmp*"):
+    for stale in parts.glob(".*.tmp*"):  # a part being written when its run was killed
         stale.unlink()
     stored = parts / "config.json"
     if not stored.is_file():
@@ -547,23 +612,73 @@ def limit_threads(threads: int) -> dict:
 _WORKER: VideoProcessor | None = None  # one per worker process, built by the pool initializer
 
 
-def _initialise_worker(config_dict: dict, depth_estimators, threads: int) -> None:
+def die_with_parent(parent_pid: int | None = None, interval: float = 0.5) -> None:
+    """End this process when its parent process dies (Linux: also when it is killed with ``kill -9``).
+
+    The kernel sends ``SIGTERM`` on the parent's death (``prctl(PR_SET_PDEATHSIG)``, where
+    available); a daemon thread also checks every ``interval`` seconds that the parent
+    is still ``parent_pid`` and ends the process at once otherwise (other systems, or a
+    parent that died before the ``prctl``).
+
+    Args:
+        parent_pid: the parent to outlive not (default: ``os.getppid()`` now).
+        interval: seconds between two checks of the thread.
+    """
+    import ctypes
+    import signal
+    import threading
+
+    parent = os.getppid() if parent_pid is None else int(parent_pid)
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+    if os.getppid() != parent:
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(interval)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="die-with-parent", daemon=True).start()
+
+
+def _initialise_worker(config_dict: dict, depth_estimators, threads: int, keep_empty: bool = False,
+                       embedder=None) -> None:
     global _WORKER
     import faulthandler
+    import multiprocessing
     import signal
 
+    if multiprocessing.parent_process() is not None:  # a worker: it must not outlive `prepare`
+        die_with_parent(multiprocessing.parent_process().pid)
     limit_threads(threads)
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 <worker pid>` prints the worker's stacks
         faulthandler.register(signal.SIGUSR1, all_threads=True)
-    _WORKER = VideoProcessor(PrepareConfig(**config_dict), depth_estimators)
+    _WORKER = VideoProcessor(PrepareConfig(**config_dict), depth_estimators, keep_empty=keep_empty)
+    if embedder is not None:  # prepare --embed: the detector runs here, on the crops as they are made
+        from stadnet_keras.data.prepare_embed import EmbeddingProcessor
+
+        _WORKER = EmbeddingProcessor(_WORKER, embedder)
 
 
 def part_schema(config: PrepareConfig) -> dict:
     """The features schema of parts, store and output for ``config``."""
     from stadnet_keras.data.hdf5 import features_schema
 
-    return features_schema(config.sequence_length, config.size, static_labels=bool(config.static_labels))
+    if config.embed:  # prepare --embed: an embeddings file (prepare_embed)
+        from stadnet_keras.data.prepare_embed import embedded_schema
+
+        schema = embedded_schema(config)
+    else:
+        schema = features_schema(config.sequence_length, config.size, static_labels=bool(config.static_labels),
+                                 crop_encoding=config.crop_encoding, jpeg_quality=config.jpeg_quality)
+    schema["video_fingerprint"] = ((2,), "i8")  # what each row was made from (video_fingerprint)
+    return schema
 
 
 def run_one(processor: VideoProcessor, record: VideoRecord, parts: Path) -> dict | None:
@@ -640,7 +755,8 @@ def longest_first(records: Sequence[VideoRecord], probe_limit: int = PROBE_LIMIT
     return sorted(records, key=lambda record: tuple(-value for value in lengths[record.video]))
 
 
-def _run_pool(todo, parts: Path, config: PrepareConfig, depth_estimators, workers: int, threads: int, handle) -> None:
+def _run_pool(todo, parts: Path, config: PrepareConfig, depth_estimators, workers: int, threads: int, handle,
+              keep_empty: bool = False, embedder=None) -> None:
     """Run ``todo`` in ``workers`` spawned processes, calling ``handle(record, failure)`` as each ends."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -653,7 +769,8 @@ def _run_pool(todo, parts: Path, config: PrepareConfig, depth_estimators, worker
     restarts = 0
     while pending:
         pool = ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context,
-                                   initializer=_initialise_worker, initargs=(config.to_dict(), depth_estimators, threads))
+                                   initializer=_initialise_worker,
+                                   initargs=(config.to_dict(), depth_estimators, threads, keep_empty, embedder))
         broken = False
         try:
             futures = {pool.submit(_work, record, str(parts)): record for record in pending.values()}
@@ -713,6 +830,10 @@ def output_attributes(config: PrepareConfig, class_names, description: dict, sha
 
     attrs = base_attributes("features", config.sequence_length, config.size, config.layout, class_names, description,
                             0.0, **source_provenance(description.get("source") or {}))
+    if config.embed:  # prepare --embed: the attributes `stadnet embed` would write (prepare_embed)
+        from stadnet_keras.data.prepare_embed import embedded_attributes
+
+        attrs = embedded_attributes(config, attrs)
     if shard is not None:
         attrs["shard"] = f"{shard[0]}/{shard[1]}"
     return attrs
@@ -732,6 +853,9 @@ def prepare_dataset(
     progress: bool = True,
     on_video_done: Callable[[int], None] | None = None,
     keep_parts: bool = False,
+    keep_empty: bool = False,
+    wait: bool = False,
+    embedder=None,
 ) -> PrepareResult:
     """Prepare ``records`` into a features HDF5 file (see the module docstring).
 
@@ -753,15 +877,25 @@ def prepare_dataset(
         on_video_done: called in this process with the count of videos finished so far
             (done or failed) after each one is in the store (tests use it to interrupt a run).
         keep_parts: keep the part files (and ``OUT.parts``) after they are in the output.
+        keep_empty: keep videos in which no person is found in any frame (all-zero
+            samples); by default they fail with ``no_person``.
+        wait: when another run holds ``OUT``'s lock, wait for it instead of raising
+            :class:`~stadnet_keras.locks.LockedError`.
+        embedder: with ``config.embed`` (``prepare --embed``), the picklable static
+            detector source of :class:`~stadnet_keras.data.prepare_embed.EmbeddingProcessor`:
+            each worker embeds its crops and the output is an embeddings file.
 
     Returns:
         :class:`PrepareResult`.
+
+    Raises:
+        LockedError: another run is writing the same output (and ``wait`` is False).
 
     Example:
     >>> result = prepare_dataset(load_isogd("IsoGD"), "features.h5", CLASS_NAMES, workers="auto")  # doctest: +SKIP
     >>> print(result.summary())                                                                   # doctest: +SKIP
     """
-    from stadnet_keras.data.store import FeatureStore, earlier_rows, part_is_complete, previous_path, up_to_date
+    from stadnet_keras.locks import OutputLock
 
     started = time.perf_counter()
     config = config or PrepareConfig()
@@ -769,6 +903,29 @@ def prepare_dataset(
     check_unique(records, source="prepare")
     out = shard_path(out, shard)
     failures_path = Path(failures_path) if failures_path is not None else default_failures_path(out)
+    with OutputLock(out, command="prepare", wait=wait):  # before the work folder is touched
+        return _prepare_locked(records, out, class_names, config, workers, shard, depth_estimators, restart,
+                               failures_path, description, progress, on_video_done, keep_parts, keep_empty, started,
+                               embedder=embedder)
+
+
+def _report_changed(changed: Sequence[str]) -> None:
+    """Say which videos are prepared again because their file changed (at most five named)."""
+    for video in list(changed)[:5]:
+        print(f"prepare: video {video} changed since it was prepared (size/mtime); preparing it again", file=sys.stderr)
+    if len(changed) > 5:
+        print(f"prepare: ... and {len(changed) - 5} more changed videos, prepared again", file=sys.stderr)
+
+
+def _prepare_locked(records, out: Path, class_names, config: PrepareConfig, workers, shard, depth_estimators,
+                    restart: bool, failures_path: Path, description, progress: bool, on_video_done, keep_parts: bool,
+                    keep_empty: bool, started: float, embedder=None) -> PrepareResult:
+    """:func:`prepare_dataset` once ``out``'s lock is held."""
+    from stadnet_keras.data.store import FeatureStore, earlier_rows, part_is_complete, previous_path, up_to_date
+    from stadnet_keras.locks import remove_leftover_temporaries
+
+    for leftover in (out, failures_path):  # what killed runs of this output left (this run holds the lock)
+        remove_leftover_temporaries(leftover)
     parts = open_parts(out, config, restart=restart)
     settings = config.to_dict()
     full_description = {"prepare": settings, "source": description or {}}
@@ -785,6 +942,8 @@ def prepare_dataset(
         else:
             candidates.append(record)
     store = FeatureStore(out, candidates, attrs, schema)
+    fingerprints = {record.video: video_fingerprint(record.path) for record in candidates}
+    changed: list[str] = []
     meter = _DiskMeter(out, parts)
     sources = [previous_path(out)] + ([] if restart else [out])  # earlier outputs whose rows this run reuses
 
@@ -798,21 +957,24 @@ def prepare_dataset(
     try:
         if store.path.exists():
             store.open()  # this run's store continues; another run's is set aside as a source
+            changed += store.forget_changed(fingerprints)
         reusable = set()
         for source in sources:
-            reusable |= set(earlier_rows(source, settings, schema))
+            reusable |= set(earlier_rows(source, settings, schema, fingerprints, changed))
         in_parts = {path.name for path in parts.iterdir()}
         written = store.written
         for row, record in enumerate(candidates):
+            part = part_path(parts, record)
             if written[row]:
                 skipped += 1
-            elif part_path(parts, record).name in in_parts and part_is_complete(part_path(parts, record), record.video):
+            elif part.name in in_parts and part_is_complete(part, record.video, fingerprints[record.video], changed):
                 take_part(row, record)
                 skipped += 1
             elif record.video in reusable:
                 skipped += 1  # its row is copied from the earlier output at the end
             else:
                 todo.append(record)
+        _report_changed(sorted(set(changed)))
         meter.sample()
 
         workers = resolve_workers(workers, len(todo))
@@ -846,14 +1008,18 @@ def prepare_dataset(
 
         try:
             if workers <= 1 or len(todo) <= 1:
-                processor = VideoProcessor(config, depth_estimators)
+                processor = VideoProcessor(config, depth_estimators, keep_empty=keep_empty)
+                if embedder is not None:
+                    from stadnet_keras.data.prepare_embed import EmbeddingProcessor
+
+                    processor = EmbeddingProcessor(processor, embedder)
                 try:
                     for record in todo:
                         handle(record, run_one(processor, record, parts))
                 finally:
                     processor.close()
             elif todo:
-                _run_pool(todo, parts, config, depth_estimators, workers, threads, handle)
+                _run_pool(todo, parts, config, depth_estimators, workers, threads, handle, keep_empty, embedder)
         finally:
             if bar is not None:
                 bar.close()
@@ -863,13 +1029,13 @@ def prepare_dataset(
         kept = [record for record in candidates if record.video not in failed_videos]
         order = {record.video: index for index, record in enumerate(records)}
         failures.sort(key=lambda failure: order.get(failure["video"], 0))
-        if not store.is_open and not done and up_to_date(out, kept, attrs):
+        if not store.is_open and not done and not changed and up_to_date(out, kept, attrs):
             samples = len(kept)  # nothing new: the published file is already this run's
         else:
             store.open()
             missing = [row for row in np.flatnonzero(~store.written) if candidates[row].video not in failed_videos]
             for source in sources:
-                store.seed(source, settings, missing)
+                store.seed(source, settings, missing, fingerprints)
                 missing = [row for row in missing if not store.written[row]]
             if missing:  # a video counted as finished whose row is nowhere (an earlier file changed meanwhile)
                 raise RuntimeError(f"{out}: {len(missing)} videos finished earlier are no longer in {store.path} or "

@@ -9,7 +9,8 @@ in the worker, in parallel.
 **The store** ``OUT.partial`` (:class:`FeatureStore`). The run's single writer, the
 main process, moves each part into the store as soon as it is finished: the stored
 chunks are copied as they are (:func:`stadnet_keras.data.chunks.copy_rows`, a few
-milliseconds per video, nothing decoded), the file is flushed, and the part is deleted
+milliseconds per video, nothing decoded; crops stored as JPEG / PNG, ``prepare.crop_encoding``, are
+copied as their encoded bytes, :mod:`stadnet_keras.data.crops_codec`), the file is flushed, and the part is deleted
 (unless ``keep_parts``). A part is thus only the journal of a video that is finished but
 not yet in the store: the data is on disk once, plus the parts in flight. The store is
 a features file with one row per video of the run, in record order; a row is written
@@ -32,6 +33,12 @@ settings gives its rows for the same videos (:meth:`FeatureStore.seed`; labels, 
 and attributes come from the new run), so retrying the failed videos of a finished run
 recomputes nothing else.
 
+**Fingerprints.** Every row carries ``video_fingerprint`` (the video file's size and
+modification time when it was prepared, from the prepare schema): a part, a store row
+or an earlier output's row is reused only while its fingerprint equals the video's now
+(``fingerprints`` of :func:`part_is_complete`, :func:`earlier_rows`,
+:meth:`FeatureStore.forget_changed`); a replaced video is prepared again.
+
 Crash safety is that of HDF5 with a flush after every video: a run killed between two
 videos (``kill -9`` included) resumes from the rows and parts on disk; a kill in the
 middle of a flush can leave the store unreadable: it is then started again, from the
@@ -49,6 +56,7 @@ from typing import Callable, Iterable, Sequence
 import numpy as np
 
 from stadnet_keras.data.chunks import copy_rows
+from stadnet_keras.data.crops_codec import dataset_shape
 from stadnet_keras.data.hdf5 import (
     FORMAT_VERSION, PoseStatistics, SampleFileWriter, decode_attributes, encode_attribute, partial_path,
 )
@@ -57,6 +65,10 @@ from stadnet_keras.io import publish
 
 #: Compression of the large arrays of parts, store and output (as :func:`~stadnet_keras.data.hdf5.features_writer`).
 COMPRESSION = "lzf"
+#: Kinds of file ``prepare`` writes: features, or embeddings with ``prepare --embed``.
+PREPARED_KINDS = ("features", "embeddings")
+#: The per-row dataset of what the row was made from (``[size, mtime_ns]`` of the video).
+FINGERPRINT = "video_fingerprint"
 #: Attributes only the store has (removed before it becomes ``OUT``).
 STORE_ONLY = ("done", "complete", "prepare_rows")
 #: Per-video columns that come from the run's records, never from a part or an earlier file.
@@ -110,7 +122,9 @@ def write_part(path, arrays: dict, record, schema: dict) -> Path:
     Example:
     >>> write_part(parts / "M_00001.h5", processor(record), record, features_schema(40, 224))  # doctest: +SKIP
     """
-    sample = {name: arrays[name] for name in _feature_fields(schema)}
+    sample = {name: arrays[name] for name in _feature_fields(schema) if name in arrays}
+    if FINGERPRINT in schema and FINGERPRINT not in arrays:  # unknown origin: never reused by a later run
+        sample[FINGERPRINT] = np.zeros(2, np.int64)
     sample.update(label=record.label, video=record.video, split=record.split)
     writer = SampleFileWriter(path, schema, 1, attrs={"kind": "part", "video": record.video}, compression=COMPRESSION)
     try:
@@ -121,24 +135,52 @@ def write_part(path, arrays: dict, record, schema: dict) -> Path:
     return writer.close(pose_statistics=False)
 
 
-def part_is_complete(path, video: str) -> bool:
-    """Whether ``path`` is a readable part of ``video`` (anything else is redone)."""
+def _same_fingerprint(stored, video: str, fingerprints, changed) -> bool:
+    """Whether a stored ``[size, mtime_ns]`` is the video's now; a known one that differs goes into ``changed``."""
+    if fingerprints is None:
+        return True
+    stored = np.asarray(stored, np.int64).reshape(-1)
+    same = stored.shape == (2,) and np.array_equal(stored, np.asarray(fingerprints[video], np.int64))
+    if not same and changed is not None and stored.any():
+        changed.append(video)
+    return same
+
+
+def part_is_complete(path, video: str, fingerprint=None, changed: list | None = None) -> bool:
+    """Whether ``path`` is a readable part of ``video`` (anything else is redone).
+
+    Args:
+        path: the part file.
+        video: the video it must hold.
+        fingerprint: the video's ``[size, mtime_ns]`` now; a part made from another file
+            (or without a fingerprint) is not complete.
+        changed: a list that gets ``video`` when the part was made from another version of it.
+    """
     try:
         with _h5py().File(path, "r") as handle:
             attrs = decode_attributes(handle.attrs)
-            return attrs.get("kind") == "part" and attrs.get("video") == video and int(handle["length"][0]) > 0
+            if not (attrs.get("kind") == "part" and attrs.get("video") == video and int(handle["length"][0]) > 0):
+                return False
+            if fingerprint is None:
+                return True
+            stored = handle[FINGERPRINT][0] if FINGERPRINT in handle else np.zeros(2, np.int64)
     except Exception:
         return False
+    return _same_fingerprint(stored, video, {video: fingerprint}, changed)
 
 
 # --------------------------------------------------------------------------- earlier outputs
-def earlier_rows(path, prepare_settings: dict, schema: dict) -> dict[str, int]:
+def earlier_rows(path, prepare_settings: dict, schema: dict, fingerprints: dict | None = None,
+                 changed: list | None = None) -> dict[str, int]:
     """``{video: row}`` of the written rows of a features file made with the same settings.
 
     Args:
         path: a published output or a store.
         prepare_settings: the run's :class:`~stadnet_keras.data.prepare.PrepareConfig` as a dict.
         schema: the run's features schema.
+        fingerprints: ``{video: [size, mtime_ns]}`` of the videos now; rows made from
+            another version of their video are left out (default: not checked).
+        changed: a list that gets the videos left out for that reason.
 
     Returns:
         The rows that can be copied, ``{}`` when the file is missing, unreadable, of an
@@ -150,18 +192,21 @@ def earlier_rows(path, prepare_settings: dict, schema: dict) -> dict[str, int]:
     try:
         with _h5py().File(path, "r") as handle:
             attrs = decode_attributes(handle.attrs)
-            if attrs.get("kind") != "features" or attrs.get("format_version") != FORMAT_VERSION:
+            if attrs.get("kind") not in PREPARED_KINDS or attrs.get("format_version") != FORMAT_VERSION:
                 return {}
             if (attrs.get("config") or {}).get("prepare") != prepare_settings:
                 return {}
             for name, (shape, _dtype) in schema.items():
-                if name not in handle or tuple(handle[name].shape[1:]) != tuple(shape):
+                if name not in handle or tuple(dataset_shape(handle[name])[1:]) != tuple(shape):
                     return {}
             videos = handle["video"].asstr()[...]
             lengths = handle["length"][...]
+            stored = handle[FINGERPRINT][...] if FINGERPRINT in handle else np.zeros((len(videos), 2), np.int64)
     except Exception:
         return {}
-    return {str(video): row for row, (video, length) in enumerate(zip(videos, lengths)) if length > 0}
+    return {str(video): row for row, (video, length) in enumerate(zip(videos, lengths))
+            if length > 0 and (fingerprints is None or (str(video) in fingerprints
+                                                        and _same_fingerprint(stored[row], str(video), fingerprints, changed)))}
 
 
 def earlier_settings(path) -> dict | None:
@@ -171,7 +216,7 @@ def earlier_settings(path) -> dict | None:
             attrs = decode_attributes(handle.attrs)
     except Exception:
         return None
-    if attrs.get("kind") != "features":
+    if attrs.get("kind") not in PREPARED_KINDS:
         return None
     settings = (attrs.get("config") or {}).get("prepare")
     return settings if isinstance(settings, dict) else None
@@ -300,15 +345,42 @@ class FeatureStore:
         with _h5py().File(part, "r") as source:
             self._copy_from(source, [0], [int(row)])
 
-    def seed(self, source_path, prepare_settings: dict, wanted: Iterable[int] | None = None) -> int:
+    def forget_changed(self, fingerprints: dict) -> list[str]:
+        """Unwrite the rows whose video changed since they were written (they are prepared again).
+
+        Args:
+            fingerprints: ``{video: [size, mtime_ns]}`` of the run's videos now.
+
+        Returns:
+            The videos forgotten whose fingerprint was known (those without one are forgotten silently).
+        """
+        self.open()
+        if FINGERPRINT not in self.schema:
+            return []
+        changed: list[str] = []
+        written = np.flatnonzero(self.writer.written)
+        stored = self.writer.file[FINGERPRINT][...] if written.size else np.zeros((0, 2), np.int64)
+        stale = [int(row) for row in written
+                 if not _same_fingerprint(stored[row], self.records[row].video, fingerprints, changed)]
+        for row in stale:
+            self.writer.file["length"][row] = 0
+            self.writer.written[row] = False
+            self._sums.pop(row, None)
+        if stale:
+            self.writer.file.flush()
+        return changed
+
+    def seed(self, source_path, prepare_settings: dict, wanted: Iterable[int] | None = None,
+             fingerprints: dict | None = None) -> int:
         """Copy the rows an earlier file (same settings) holds for videos of this run; returns their number.
 
         Args:
             source_path: a published output or a store kept aside.
             prepare_settings: the run's prepare settings (the source must have the same).
             wanted: rows of this run to fill (default: every row not written yet).
+            fingerprints: ``{video: [size, mtime_ns]}`` now; rows of other versions are not copied.
         """
-        available = earlier_rows(source_path, prepare_settings, self.schema)
+        available = earlier_rows(source_path, prepare_settings, self.schema, fingerprints)
         rows = [int(row) for row in (np.flatnonzero(~self.written) if wanted is None else wanted)]
         pairs = [(available[self.records[row].video], row) for row in rows if self.records[row].video in available]
         if not pairs:

@@ -31,29 +31,45 @@ POSE_HAND_KEYS = {"pose_hand_left": "pose_hand_left_keypoints_2d", "pose_hand_ri
 
 
 # --------------------------------------------------------------------------- OpenPose JSON
-def _parse_flat(values, joints: int, path: str, key: str) -> np.ndarray:
-    if values is None or len(values) == 0:
+def _parse_flat(values, joints: int, where: str, key: str) -> np.ndarray:
+    """``values`` (a flat JSON list of ``joints * 3`` numbers, or empty / null) as ``(joints, 3)`` float32."""
+    if values is None or (isinstance(values, list) and len(values) == 0):
         return np.zeros((joints, 3), np.float32)
+    expected = f"a flat list of {joints * 3} numbers ({joints} keypoints x 3: x, y, confidence)"
+    if not isinstance(values, (list, tuple)):
+        raise ValueError(f"{where} `{key}`: expected {expected}. Received: {type(values).__name__} {str(values)[:40]}")
     try:
-        array = np.asarray(values, dtype=np.float32)
-    except (TypeError, ValueError):
-        raise ValueError(f"{path}: `{key}` must be a list of numbers. Received: {str(values)[:60]}")
-    if array.ndim != 1 or array.size != joints * 3:
-        raise ValueError(
-            f"{path}: `{key}` must hold {joints * 3} values ({joints} keypoints x 3). "
-            f"Received: {array.size} values"
-        )
-    array = array.reshape(joints, 3)
+        array = np.asarray(values)
+    except ValueError:  # ragged nesting
+        array = np.asarray(values, dtype=object)
+    if array.ndim != 1 or array.dtype.kind not in "iuf":
+        wrong = next((value for value in values if not isinstance(value, (int, float)) or isinstance(value, bool)), values[0])
+        raise ValueError(f"{where} `{key}`: expected {expected}. Received: a list holding {type(wrong).__name__} "
+                         f"{str(wrong)[:40]}")
+    if array.size != joints * 3:
+        raise ValueError(f"{where} `{key}`: expected {expected}. Received: {array.size} values")
+    array = array.astype(np.float32).reshape(joints, 3)
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{path}: `{key}` must hold finite numbers. Received: NaN or inf")
+        raise ValueError(f"{where} `{key}`: must hold finite numbers. Received: NaN or inf")
     return array
+
+
+def _first_key(person: dict, *keys: str) -> str:
+    """The first of ``keys`` the person holds (else the first), e.g. 1.0's ``pose_keypoints`` vs ``pose_keypoints_2d``."""
+    return next((key for key in keys if key in person), keys[0])
 
 
 def parse_openpose_people(document: dict, path: str = "<json>") -> list[dict[str, np.ndarray]]:
     """The people of one parsed OpenPose frame, each ``{"body": (25,3), "hand_left": (21,3), "hand_right": (21,3)}``.
 
     Accepts versions 1.0-1.3 (``pose_keypoints`` in 1.0, ``pose_keypoints_2d`` later),
-    BODY_25 (75 values) and COCO-18 (54 values) bodies; empty hand arrays are missing hands.
+    BODY_25 (75 values) and COCO-18 (54 values) bodies; empty (or null) keypoint arrays
+    are missing parts.
+
+    Raises:
+        ValueError: one line naming the file, the person index and the key: ``people``
+            not a list, a person that is not an object, keypoints that are not a flat
+            list of numbers of the right length.
     """
     if not isinstance(document, dict) or "people" not in document:
         raise ValueError(f"{path}: expected an OpenPose object with a `people` list. Received: {str(document)[:60]}")
@@ -61,23 +77,27 @@ def parse_openpose_people(document: dict, path: str = "<json>") -> list[dict[str
     if not isinstance(people, list):
         raise ValueError(f"{path}: `people` must be a list. Received: {type(people).__name__}")
     result = []
-    for person in people:
-        key = "pose_keypoints_2d" if "pose_keypoints_2d" in person else "pose_keypoints"
-        raw = person.get(key) or []
-        if len(raw) == 18 * 3:
-            coco = _parse_flat(raw, 18, path, key)
+    for index, person in enumerate(people):
+        where = f"{path}: person {index}"
+        if not isinstance(person, dict):
+            raise ValueError(f"{where}: expected an object with `pose_keypoints_2d` (and hand keypoints). "
+                             f"Received: {type(person).__name__} {str(person)[:40]}")
+        key = _first_key(person, "pose_keypoints_2d", "pose_keypoints")
+        raw = person.get(key)
+        if isinstance(raw, list) and len(raw) == 18 * 3:
+            coco = _parse_flat(raw, 18, where, key)
             body = np.zeros((NUM_BODY_JOINTS, 3), np.float32)
             body[list(COCO18_TO_BODY25)] = coco
         else:
-            body = _parse_flat(raw, NUM_BODY_JOINTS, path, key)
+            body = _parse_flat(raw, NUM_BODY_JOINTS, where, key)
         hands = {}
         for side in ("left", "right"):
-            hand_key = f"hand_{side}_keypoints_2d" if f"hand_{side}_keypoints_2d" in person else f"hand_{side}_keypoints"
-            hands[side] = _parse_flat(person.get(hand_key), NUM_HAND_JOINTS, path, hand_key)
+            hand_key = _first_key(person, f"hand_{side}_keypoints_2d", f"hand_{side}_keypoints")
+            hands[side] = _parse_flat(person.get(hand_key), NUM_HAND_JOINTS, where, hand_key)
         entry = {"body": body, "hand_left": hands["left"], "hand_right": hands["right"]}
         for name, extra_key in POSE_HAND_KEYS.items():  # written by `stadnet extract-pose` (MediaPipe)
-            if person.get(extra_key):
-                entry[name] = _parse_flat(person[extra_key], NUM_POSE_HAND_POINTS, path, extra_key)
+            if person.get(extra_key) is not None:
+                entry[name] = _parse_flat(person[extra_key], NUM_POSE_HAND_POINTS, where, extra_key)
         result.append(entry)
     return result
 
@@ -111,16 +131,80 @@ def list_openpose_frames(directory) -> list[tuple[int, Path]]:
     return frames
 
 
-def read_openpose_people(directory) -> tuple[list[list[dict[str, np.ndarray]]], int]:
+#: The longest run of missing frame numbers that is padded with empty frames is
+#: ``max(MIN_GAP_CAP, GAP_FACTOR x the number of files)``; a longer gap is refused.
+MIN_GAP_CAP = 100
+GAP_FACTOR = 10
+
+
+def gap_cap(num_files: int) -> int:
+    """The largest gap in the frame numbering that is padded for a folder of ``num_files`` files.
+
+    Example:
+    >>> gap_cap(12), gap_cap(50)
+    (120, 500)
+    """
+    return max(MIN_GAP_CAP, GAP_FACTOR * int(num_files))
+
+
+def check_frame_gaps(listed: list[tuple[int, Path]], max_gap: int | None = None, leading: bool = False) -> None:
+    """Refuse a frame numbering whose gaps would be padded with a huge number of empty frames.
+
+    Gaps in the numbering become empty frames; one stray file numbered 2,000,000 in a
+    12-frame folder would otherwise cost millions of frames (seconds and gigabytes). The
+    error names the file on the smaller side of the gap (the likely stray one).
+
+    Args:
+        listed: :func:`list_openpose_frames` of a folder (sorted, not empty).
+        max_gap: the most missing frames padded in one gap (default :func:`gap_cap`).
+        leading: also count the frames before the first file (``start_at_zero``).
+
+    Raises:
+        ValueError: one line naming the stray file, the gap and the cap.
+    """
+    indices = np.fromiter((index for index, _ in listed), np.int64, len(listed))
+    cap = gap_cap(len(listed)) if max_gap is None else int(max_gap)
+    rule = f"max({MIN_GAP_CAP}, {GAP_FACTOR} x the {len(listed)} frames found)" if max_gap is None else "max_gap"
+    if leading and indices[0] > cap:
+        raise ValueError(
+            f"{listed[0][1]}: the first file is frame {indices[0]}, so {indices[0]} empty frames would be padded before "
+            f"it, more than the {cap} allowed ({rule}); number the frames from 0 (or read with start_at_zero=False). "
+            f"Received: frames {indices[0]}..{indices[-1]}, {len(listed)} found"
+        )
+    gaps = np.diff(indices) - 1
+    if not gaps.size or gaps.max() <= cap:
+        return
+    at = int(np.argmax(gaps > cap))
+    before, after = at + 1, len(listed) - at - 1
+    stray = listed[at + 1][1] if after <= before else listed[at][1]
+    raise ValueError(
+        f"{stray}: a stray frame? The frame numbers jump from {indices[at]} ({listed[at][1].name}) to {indices[at + 1]} "
+        f"({listed[at + 1][1].name}), a gap of {gaps[at]} missing frames, more than the {cap} padded with empty frames "
+        f"({rule}); remove the stray file or renumber the frames. Received: {before} frames up to frame {indices[at]}, "
+        f"{after} from frame {indices[at + 1]}"
+    )
+
+
+def read_openpose_people(directory, max_gap: int | None = None) -> tuple[list[list[dict[str, np.ndarray]]], int]:
     """All people of every frame of an OpenPose folder.
+
+    Args:
+        directory: the folder.
+        max_gap: the most missing frames padded in one gap of the numbering (default:
+            ``max(100, 10 x the number of files)``, :func:`gap_cap`); a longer gap is an error.
 
     Returns:
         ``(frames, first_index)``: ``frames[t]`` is the list of people of frame
         ``first_index + t`` (an empty list for a gap in the numbering).
+
+    Raises:
+        ValueError: no frame files, a bad file, or a gap longer than ``max_gap``
+            (:func:`check_frame_gaps`: the stray file is named, nothing is padded).
     """
     listed = list_openpose_frames(directory)
     if not listed:
         raise ValueError(f"{directory}: no *_<12-digit frame>_keypoints.json files. Received: an empty folder")
+    check_frame_gaps(listed, max_gap)
     first, last = listed[0][0], listed[-1][0]
     frames: list[list[dict]] = [[] for _ in range(last - first + 1)]
     for index, path in listed:
@@ -136,6 +220,7 @@ def read_openpose_dir(
     person: str | int = "track",
     start_at_zero: bool = True,
     choose: str | int = "center",
+    max_gap: int | None = None,
 ) -> PoseSequence:
     """Read a folder of OpenPose JSON frames into a :class:`PoseSequence`.
 
@@ -153,14 +238,28 @@ def read_openpose_dir(
         start_at_zero: frame ``t`` of the result is file index ``t`` (missing leading
             files become empty frames), as for a video decoded from its first frame.
             With ``False`` the sequence starts at the first file found.
+        max_gap: the most missing frame numbers padded with empty frames in one gap
+            (and, with ``start_at_zero``, before the first file); default
+            ``max(100, 10 x the number of files)``. A longer gap (a stray file such as
+            frame 2,000,000 in a 12-frame folder) is refused with an error naming the
+            file, not padded: that would cost millions of empty frames. Pass the
+            video's frame count when it is known.
 
     Returns:
         The sequence; frames without a file, or without people, are all-missing.
 
+    Raises:
+        ValueError: a file that is not OpenPose JSON (naming the file, the person and
+            the key), or a gap longer than ``max_gap`` (naming the stray file).
+
     Example:
     >>> sequence = read_openpose_dir("openpose/clip", fps=25, width=640, height=480)  # doctest: +SKIP
     """
-    frames, first = read_openpose_people(directory)
+    if start_at_zero:
+        listed = list_openpose_frames(directory)
+        if listed:
+            check_frame_gaps(listed, max_gap, leading=True)  # before any file is read
+    frames, first = read_openpose_people(directory, max_gap)
     if start_at_zero and first > 0:
         frames = [[] for _ in range(first)] + frames
     if person == "track":

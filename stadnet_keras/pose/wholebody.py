@@ -252,6 +252,9 @@ def read_mmpose_people(path, width: int = 0, height: int = 0, score_threshold: f
             by_frame = {0: (document, str(path))}
     if not by_frame:
         raise ValueError(f"{path}: no frames in these MMPose predictions. Received: an empty list")
+    from stadnet_keras.pose.openpose import check_frame_gaps  # a stray frame number is refused, not padded
+
+    check_frame_gaps(sorted((number, Path(where)) for number, (_, where) in by_frame.items()))
     first = min(by_frame)
     frames: list[list[dict]] = [[] for _ in range(max(by_frame) - first + 1)]
     for number, (instances, where) in by_frame.items():

@@ -15,10 +15,18 @@ RUN/
                            (absolute path of the detector given to the run), layout,
                            pose statistics, sample counts, the embeddings file's
                            attributes (provenance included), the pre-training classes
-  state.json               phase, epoch, best, finished: the commit point of `--resume`
+  state.json               phase, epoch, best, finished (a copy of the committed
+                           checkpoint's state, plus `finished` at the end of the run)
   history.csv              epoch,phase,loss,accuracy,val_loss,val_accuracy,lr
-  checkpoints/last.keras   after every epoch (optimizer included)
-  checkpoints/best.keras   best monitored value of the transfer phases
+  checkpoints/epoch-NNNN/  the committed checkpoint after NNNN epochs: the commit point
+                           of `--resume` (one folder, published by one rename)
+      last.keras           the model after that epoch (optimizer included)
+      best.keras           best monitored value of the transfer phases so far (a hard
+                           link to the earlier checkpoint's file when it did not improve)
+      state.json           phase, phase_index, epoch, transferred, best, best_epoch, schedule
+      random.json          Python, NumPy and Keras random state (dropout seed generators)
+  checkpoints/last.keras   the committed last.keras (a hard link, for readers)
+  checkpoints/best.keras   the committed best.keras (a hard link, for readers)
   checkpoints/pretrain.keras  the pre-trained head before the transfer (never read back)
   head.keras               the exported head (a StaDNetHead) when the run finishes
   static_detector.keras    a copy of the detector, when the run was given one
@@ -32,8 +40,22 @@ unfinished run before any best checkpoint). `checkpoints/pretrain.keras` is neve
 it classifies the pre-training subset only. **Which detector**: `static_detector.keras`
 in the run, else the file `data.json` names under `static_detector`.
 
+**Checkpoints and `--resume`.** After every epoch the trainer writes the model, the best
+model, the state and the random state into a hidden temporary folder and publishes it as
+`checkpoints/epoch-NNNN/` by one rename (:meth:`RunDirectory.commit_checkpoint`): a kill
+at any point leaves either the previous checkpoint or the new one, complete, and the
+newest complete folder wins (:meth:`RunDirectory.latest_checkpoint`). Only then are the
+readers' links `checkpoints/last.keras`, `checkpoints/best.keras`, the top-level
+`state.json` updated and the older folders removed; `history.csv` is written before the
+commit and cut back to the committed epochs on resume. A run written before this layout
+(a plain `checkpoints/last.keras` + `state.json`) still resumes from those files.
+:meth:`RunDirectory.clean_temporary` removes the hidden temporary files a killed run left
+(its own name patterns only).
+
 Every file is written atomically (`stadnet_keras.io`); every missing or unreadable piece
-is a one-line `ValueError` naming the run and what is missing, ending with `Received:`.
+is a one-line `ValueError` naming the run and what is missing, ending with `Received:`;
+a `.keras` file that is not a Keras archive, or holds another model than expected, is
+reported as such (:func:`load_keras`).
 Nothing here imports Keras at module level (models are loaded on demand).
 
 Example:
@@ -51,17 +73,29 @@ from __future__ import annotations
 import csv
 import io
 import os
+import re
 import shutil
 import subprocess
+import tempfile
 import time
+import zipfile
 from pathlib import Path
 
-from stadnet_keras.io import atomic_path, atomic_write_json, atomic_write_text, read_json
+from stadnet_keras.io import atomic_directory, atomic_path, atomic_write_json, atomic_write_text, publish, read_json, temporary_beside
 
 #: Columns of `history.csv`.
 HISTORY_COLUMNS = ("epoch", "phase", "loss", "accuracy", "val_loss", "val_accuracy", "lr")
 #: The models a reader looks for, in this order (relative to the run directory).
 MODEL_ORDER = ("head.keras", "checkpoints/best.keras", "checkpoints/last.keras")
+#: Inputs of a StaDNet head (precomputed embeddings), by name.
+HEAD_INPUTS = ("left_embedding", "right_embedding", "pose")
+_CHECKPOINT_NAME = re.compile(r"^epoch-(\d{4,})$")
+#: temporary folders of `atomic_directory` (`.tmp`) and of pruning (`.old`) of a checkpoint
+_CHECKPOINT_TEMPORARY = re.compile(r"\.epoch-\d{4,}\.[a-z0-9_]{8}\.(tmp|old)")
+
+
+def _reached(step: str) -> None:
+    """A named point of the checkpoint save sequence (a no-op; fault-injection tests patch it)."""
 
 
 def git_commit(directory=None) -> str:
@@ -116,12 +150,91 @@ def _plain_json(value):
     return str(value)
 
 
-def _load_keras(path):
+def describe_inputs(model) -> str:
+    """`"left_embedding (40, 1024), pose (40, 129)"`: a model's inputs by name and shape (batch left out)."""
+    return ", ".join(f"{tensor.name} {tuple(tensor.shape[1:])}" for tensor in model.inputs)
+
+
+def _check_kind(model, path, what: str, kind: str | None) -> None:
+    """One-line error when `model` is not the `kind` (`head`, `detector`) of model `what` needs."""
+    names = [tensor.name for tensor in model.inputs]
+    if kind == "head":
+        from stadnet_keras.models.stadnet import StaDNetHead
+
+        if isinstance(model, StaDNetHead) or sorted(names) == sorted(HEAD_INPUTS):
+            return
+        expected = ("the StaDNetHead that `stadnet train` saves (inputs left_embedding (T, D), right_embedding (T, D), "
+                    "pose (T, P))")
+    elif kind == "detector":
+        shapes = [tuple(tensor.shape[1:]) for tensor in model.inputs]
+        if len(shapes) == 1 and len(shapes[0]) == 3 and shapes[0][-1] == 3:
+            return
+        expected = "a static hand gesture detector (one image input (S, S, 3))"
+    else:
+        return
+    raise ValueError(f"{path}: expected {expected} as the {what}. Received: {type(model).__name__} {model.name!r} "
+                     f"with inputs {describe_inputs(model)}")
+
+
+def load_keras(path, what: str = "model", kind: str | None = None, compile: bool = False):
+    """Load a `.keras` file (`safe_mode=True`) with one-line errors that say what is wrong.
+
+    Args:
+        path: the `.keras` file.
+        what: what the file is, for the messages (`"head"`, `"static detector"`, ...).
+        kind: `"head"` (inputs `left_embedding`, `right_embedding`, `pose`) or
+            `"detector"` (one `S x S x 3` image input) to check the model against; None
+            checks nothing.
+        compile: compile the loaded model (its saved optimizer state included).
+
+    Returns:
+        The model.
+
+    Raises:
+        ValueError: the file is missing, is not a Keras archive (truncated, random bytes),
+            cannot be loaded, or holds another kind of model (its inputs are named).
+
+    Example:
+    >>> head = load_keras("RUN/head.keras", "head", kind="head")   # doctest: +SKIP
+    """
     import keras
 
     import stadnet_keras.models  # noqa: F401  (registers the custom layers for safe_mode loading)
 
-    return keras.saving.load_model(os.fspath(path), compile=False, safe_mode=True)
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: {what} not found. Received: {'a directory' if path.is_dir() else 'a missing file'}")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: the {what} is not a Keras .keras archive (corrupt or truncated file). "
+                         f"Received: {path.stat().st_size} bytes that are not a zip archive")
+    try:
+        model = keras.saving.load_model(os.fspath(path), compile=compile, safe_mode=True)
+    except Exception as error:  # noqa: BLE001 (Keras raises many kinds for a damaged archive)
+        reason = " ".join(str(error).split())[:300] or type(error).__name__
+        raise ValueError(f"{path}: the {what} cannot be loaded (corrupt .keras archive, or not a model of "
+                         f"stadnet-keras). Received: {type(error).__name__}: {reason}") from None
+    _check_kind(model, path, what, kind)
+    return model
+
+
+def _load_keras(path, what: str = "model", kind: str | None = None):
+    return load_keras(path, what, kind)
+
+
+def _link_or_copy(source, path) -> Path:
+    """Publish `path` as a hard link to `source` (a copy where links are not supported), atomically."""
+    temporary = temporary_beside(path)
+    try:
+        temporary.unlink()
+        try:
+            os.link(source, temporary)
+        except OSError:
+            shutil.copyfile(source, temporary)
+        publish(temporary, path)
+    finally:
+        if temporary.exists() or temporary.is_symlink():
+            temporary.unlink()
+    return Path(path)
 
 
 class RunDirectory:
@@ -146,6 +259,7 @@ class RunDirectory:
     LAST = "checkpoints/last.keras"
     BEST = "checkpoints/best.keras"
     PRETRAIN = "checkpoints/pretrain.keras"
+    RANDOM = "random.json"
     HEAD = "head.keras"
     STATIC_DETECTOR = "static_detector.keras"
     EVALUATION = "evaluation"
@@ -228,11 +342,12 @@ class RunDirectory:
         from stadnet_keras.models.stadnet import StaDNetHead
 
         path = self.model_path()
-        model = _load_keras(path)
+        model = _load_keras(path, "head", kind="head")
         if not isinstance(model, StaDNetHead):
             raise ValueError(
                 f"{path}: expected the StaDNetHead that `stadnet train` saves (a model saved by an older "
-                f"stadnet-keras: train the run again). Received: {type(model).__name__} {model.name!r}"
+                f"stadnet-keras: train the run again). Received: {type(model).__name__} {model.name!r} "
+                f"with inputs {describe_inputs(model)}"
             )
         return model
 
@@ -258,7 +373,7 @@ class RunDirectory:
 
     def load_static_detector(self):
         """The run's static detector (:meth:`static_detector_path`), `safe_mode=True`, not compiled."""
-        return _load_keras(self.static_detector_path())
+        return _load_keras(self.static_detector_path(), "static detector", kind="detector")
 
     # ------------------------------------------------------------------ metadata
     def class_names(self, num_classes: int | None = None) -> list[str]:
@@ -332,9 +447,143 @@ class RunDirectory:
         return read_json(self._existing(self.RUN_INFO, "the run's seed, version and git commit"), "run.json")
 
     def state(self) -> dict | None:
-        """`state.json` (`phase`, `phase_index`, `epoch`, `transferred`, `best`, `finished`, ...), or None."""
+        """The committed state (`phase`, `phase_index`, `epoch`, `transferred`, `best`, `finished`, ...), or None.
+
+        That of the newest checkpoint (:meth:`latest_checkpoint`); the top-level
+        `state.json` when it is at the same epoch (it adds `finished`), or when the run has
+        no checkpoint folder (no epoch completed yet, or a run of the older layout).
+        """
         path = self.file(self.STATE)
-        return read_json(path, "state.json") if path.is_file() else None
+        top = read_json(path, "state.json") if path.is_file() else None
+        checkpoint = self.latest_checkpoint()
+        if checkpoint is None:
+            return top
+        saved = read_json(checkpoint / self.STATE, "checkpoint state.json")
+        if isinstance(top, dict) and top.get("epoch") == saved.get("epoch"):
+            return top
+        return saved
+
+    # ------------------------------------------------------------------ checkpoints
+    def checkpoint_dir(self, epochs: int) -> Path:
+        """`RUN/checkpoints/epoch-NNNN`: the checkpoint after `epochs` completed epochs."""
+        return self.path / self.CHECKPOINTS / f"epoch-{int(epochs):04d}"
+
+    def checkpoints(self) -> list[Path]:
+        """The complete checkpoint folders (`epoch-NNNN` holding a `state.json`), oldest first."""
+        folder = self.path / self.CHECKPOINTS
+        if not folder.is_dir():
+            return []
+        found = [(int(match.group(1)), item) for item in folder.iterdir()
+                 if (match := _CHECKPOINT_NAME.match(item.name)) and (item / self.STATE).is_file()]
+        return [item for _, item in sorted(found)]
+
+    def latest_checkpoint(self) -> Path | None:
+        """The newest complete checkpoint folder (the commit point of `--resume`), or None."""
+        found = self.checkpoints()
+        return found[-1] if found else None
+
+    def resume_files(self) -> dict:
+        """`{"last", "best", "random"}`: the committed checkpoint's files (None when absent).
+
+        From :meth:`latest_checkpoint`, else (a run of the older layout) the plain
+        `checkpoints/last.keras` and `checkpoints/best.keras` and no random state.
+        """
+        checkpoint = self.latest_checkpoint()
+        if checkpoint is None:
+            files = {"last": self.file(self.LAST), "best": self.file(self.BEST), "random": None}
+        else:
+            files = {"last": checkpoint / "last.keras", "best": checkpoint / "best.keras", "random": checkpoint / self.RANDOM}
+        return {key: (path if path is not None and path.is_file() else None) for key, path in files.items()}
+
+    def random_state(self) -> dict | None:
+        """The committed checkpoint's `random.json`, or None."""
+        path = self.resume_files()["random"]
+        return read_json(path, "checkpoint random.json") if path is not None else None
+
+    def commit_checkpoint(self, state: dict, model, improved: bool = False, random_state: dict | None = None,
+                          save_last: bool = True) -> Path:
+        """Write the checkpoint of `state["epoch"]` completed epochs as one atomic step.
+
+        The model (`last.keras`), the best model (`best.keras`: this model when
+        `improved`, else a hard link to the previous checkpoint's), `random.json` and
+        `state.json` are written into a hidden temporary folder, published as
+        `checkpoints/epoch-NNNN` by one rename (the commit), then the readers' links
+        `checkpoints/last.keras` / `best.keras` and the top-level `state.json` follow and
+        older checkpoint folders are removed. A kill at any point leaves the previous
+        checkpoint or this one, never a mix.
+
+        Args:
+            state: the state to commit (`epoch` = epochs completed).
+            model: the model after that epoch.
+            improved: the monitored value improved: this model is the new best.
+            random_state: what :func:`~stadnet_keras.training.trainer.capture_random_state` returns.
+            save_last: write `last.keras` (`training.checkpoint.save_last`; without it the
+                run cannot resume).
+
+        Returns:
+            The checkpoint folder.
+        """
+        target = self.checkpoint_dir(int(state["epoch"]))
+        previous = self.resume_files()
+        with atomic_directory(target) as folder:
+            if save_last:
+                model.save(folder / "last.keras")
+                _reached("model")
+            if improved and save_last:
+                _link_or_copy(folder / "last.keras", folder / "best.keras")
+            elif improved:
+                model.save(folder / "best.keras")
+            elif previous["best"] is not None:
+                _link_or_copy(previous["best"], folder / "best.keras")
+            _reached("best")
+            if random_state is not None:
+                atomic_write_json(folder / self.RANDOM, random_state, indent=None)
+            _reached("random")
+            atomic_write_json(folder / self.STATE, state)
+            _reached("state")
+        _reached("commit")
+        for name, link in (("last.keras", self.LAST), ("best.keras", self.BEST)):
+            if (target / name).is_file():
+                _link_or_copy(target / name, self.file(link))
+        _reached("links")
+        self.write_state(state)
+        _reached("state copy")
+        for folder in self.checkpoints():
+            if folder != target:
+                trash = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".old"))
+                os.replace(folder, trash / folder.name)
+                shutil.rmtree(trash, ignore_errors=True)
+        _reached("prune")
+        return target
+
+    def temporary_files(self) -> list[Path]:
+        """The hidden temporary files and folders a killed `stadnet train` left in this run.
+
+        Only the run's own names: the temporaries of each file the run writes
+        (:func:`stadnet_keras.locks.leftover_temporaries`: `.<stem>.<8 characters>.tmp<suffix>`)
+        and `.epoch-NNNN.<8 characters>.tmp` / `.old` checkpoint folders; anything else in
+        the directory is left alone.
+        """
+        from stadnet_keras.locks import leftover_temporaries
+
+        found = set()
+        for name in (self.CONFIG, self.RUN_INFO, self.CLASS_NAMES, self.DATA, self.STATE, self.HISTORY, self.HEAD,
+                     self.STATIC_DETECTOR, self.LAST, self.BEST, self.PRETRAIN):
+            found.update(leftover_temporaries(self.file(name)))
+        folder = self.path / self.CHECKPOINTS
+        if folder.is_dir():
+            found.update(item for item in folder.iterdir() if _CHECKPOINT_TEMPORARY.fullmatch(item.name))
+        return sorted(found)
+
+    def clean_temporary(self) -> list[Path]:
+        """Remove :meth:`temporary_files` (call it holding the run's lock); returns what was removed."""
+        removed = self.temporary_files()
+        for item in removed:
+            if item.is_dir() and not item.is_symlink():
+                shutil.rmtree(item, ignore_errors=True)
+            else:
+                item.unlink(missing_ok=True)
+        return removed
 
     def history(self) -> list[dict]:
         """Rows of `history.csv` (:func:`read_history`); [] when the run has none."""

@@ -21,13 +21,19 @@ the contract its readers (evaluate, predict, stream, notebooks, benchmarks) shar
   `layout`, the file `attributes` with its provenance, sample counts, the pre-training
   classes), `class_names.json`;
 - `history.csv`: `epoch,phase,loss,accuracy,val_loss,val_accuracy,lr`, one row per epoch;
-- `checkpoints/last.keras` (every epoch, with the optimizer state),
-  `checkpoints/best.keras` (best `val_accuracy` of the transfer phases),
-  `checkpoints/pretrain.keras` (the pre-trained head, before the transfer);
-- `state.json`: `phase`, `phase_index` (in `schedule`), `epoch` (epochs completed),
-  `transferred`, `best`, `finished`; written last at every epoch end, so
-  `train(..., resume=True)` restarts from `last.keras` in the right phase and epoch (the
-  optimizer of an interrupted phase is restored, so its decay continues);
+- `checkpoints/epoch-NNNN/` after every epoch, committed as one step (one rename):
+  `last.keras` (with the optimizer state), `best.keras` (best `val_accuracy` of the
+  transfer phases), `state.json` (`phase`, `phase_index` in `schedule`, `epoch` = epochs
+  completed, `transferred`, `best`, `best_epoch`) and `random.json` (Python, NumPy and
+  Keras seed-generator state); `checkpoints/last.keras` / `best.keras` are links to the
+  committed ones, `checkpoints/pretrain.keras` the pre-trained head before the transfer;
+  `train(..., resume=True)` restarts from the newest committed checkpoint in the right
+  phase and epoch, with its optimizer (so the decay continues) and its random state, so a
+  resumed run ends bit-identical to one that was never interrupted (one embeddings file:
+  several are interleaved by a `tf.data` sampler whose state is not saved);
+- `state.json`: a copy of the committed state, `finished` at the end;
+- the hidden temporary files a killed run left are removed when the next `train` on the
+  run starts (`RunDirectory.clean_temporary`);
 - `head.keras`: the final head; `static_detector.keras` when `data.static_detector` is set.
 
 Distribution: `training.strategy` `default`, `mirrored` (`tf.distribute.MirroredStrategy`,
@@ -38,6 +44,7 @@ loaded and compiled inside `strategy.scope()`, and only the chief writes files.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import os
 import sys
@@ -61,10 +68,10 @@ from stadnet_keras.training.phases import (
     set_phase_trainable,
 )
 from stadnet_keras.training.progress import PhaseHeadings, keras_verbosity
-from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, read_history
+from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, load_keras, read_history
 
-__all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "is_chief", "load_training_data", "make_dataset",
-           "make_strategy", "read_history", "schedule_for", "train"]
+__all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "capture_random_state", "is_chief", "load_training_data",
+           "make_dataset", "make_strategy", "read_history", "restore_random_state", "schedule_for", "train"]
 
 
 # --------------------------------------------------------------------------- distribution
@@ -317,9 +324,72 @@ def _metric(logs, name):
     return None
 
 
+def capture_random_state(model=None) -> dict:
+    """The random state a resumed run needs to continue bit-identically (JSON-able).
+
+    Python's and NumPy's global generators, Keras' global `SeedGenerator` (unseeded
+    initialisers) and the state of every `SeedGenerator` of `model` (the dropout masks),
+    in `model.variables` order. A `.keras` file does not hold the seed generators, and
+    loading one draws new seeds from Python's generator, so both are restored after the
+    checkpoint is loaded (:func:`restore_random_state`).
+
+    Args:
+        model: the model whose seed generators are saved (None: only the global state).
+
+    Returns:
+        `{"python", "numpy", "keras_global", "seed_generators"}`.
+    """
+    import random
+
+    from keras.src.backend.common import global_state
+    from keras.src.random.seed_generator import GLOBAL_SEED_GENERATOR
+
+    version, internal, gauss = random.getstate()
+    name, keys, position, has_gauss, cached = np.random.get_state()
+    generator = global_state.get_global_attribute(GLOBAL_SEED_GENERATOR)
+    return {
+        "python": [version, list(internal), gauss],
+        "numpy": [name, keys.tolist(), int(position), int(has_gauss), float(cached)],
+        "keras_global": None if generator is None else np.asarray(generator.state.value).tolist(),
+        "seed_generators": [] if model is None else [np.asarray(variable.value).tolist() for variable in _seed_states(model)],
+    }
+
+
+def _seed_states(model) -> list:
+    return [variable for variable in model.variables if variable.name == "seed_generator_state"]
+
+
+def restore_random_state(document: dict, model=None) -> None:
+    """Set the random state :func:`capture_random_state` returned (after loading the checkpoint).
+
+    Raises:
+        ValueError: the model has another number of seed generators than the checkpoint.
+    """
+    import random
+
+    from keras.src.backend.common import global_state
+    from keras.src.random.seed_generator import GLOBAL_SEED_GENERATOR, global_seed_generator
+
+    version, internal, gauss = document["python"]
+    random.setstate((version, tuple(internal), gauss))
+    name, keys, position, has_gauss, cached = document["numpy"]
+    np.random.set_state((name, np.asarray(keys, np.uint32), position, has_gauss, cached))
+    if document.get("keras_global") is not None:
+        generator = global_state.get_global_attribute(GLOBAL_SEED_GENERATOR) or global_seed_generator()
+        generator.state.assign(np.asarray(document["keras_global"], generator.state.dtype))
+    if model is not None:
+        states, saved = _seed_states(model), document.get("seed_generators", [])
+        if len(states) != len(saved):
+            raise ValueError(f"random.json: the checkpoint has {len(saved)} seed generators, the model "
+                             f"{len(states)}. Received: {model.name!r}")
+        for variable, value in zip(states, saved):
+            variable.assign(np.asarray(value, variable.dtype))
+
+
 class RunRecorder(keras.callbacks.Callback):
-    """After every epoch: `last.keras`, `best.keras` (if improved), a `history.csv` row,
-    then `state.json` (the commit point of the epoch for `--resume`).
+    """After every epoch: a `history.csv` row, then the checkpoint (model, best model,
+    state, random state) committed as one step by :meth:`RunDirectory.commit_checkpoint`
+    (the commit point of the epoch for `--resume`).
 
     Args:
         run: the :class:`RunDirectory` (or its path).
@@ -354,26 +424,23 @@ class RunRecorder(keras.callbacks.Callback):
             "lr": current_learning_rate(self.model.optimizer),
         }
         self.rows = [item for item in self.rows if item["epoch"] < epoch] + [row]
+        random_state = capture_random_state(self.model)
+        improved = False
+        monitored = _metric(logs, self.checkpoint.monitor)
+        if self.phase != PRETRAIN and self.checkpoint.save_best and monitored is not None:
+            best = self.state.get("best")
+            improved = best is None or (monitored > best if self.checkpoint.mode == "max" else monitored < best)
+        # the next state, committed with the model: nothing of it is kept unless the commit succeeds
+        state = dict(self.state)
+        if improved:
+            state.update(best=monitored, best_epoch=int(epoch))
+        state.update(phase=self.phase, phase_index=self.names.index(self.phase), epoch=int(epoch) + 1,
+                     updated=time.strftime("%Y-%m-%dT%H:%M:%S"))
         if self.chief:
-            if self.checkpoint.save_last:
-                self.run.save_model(self.model, RunDirectory.LAST)
-            monitored = _metric(logs, self.checkpoint.monitor)
-            if self.phase != PRETRAIN and self.checkpoint.save_best and monitored is not None:
-                best = self.state.get("best")
-                better = best is None or (monitored > best if self.checkpoint.mode == "max" else monitored < best)
-                if better:
-                    self.run.save_model(self.model, RunDirectory.BEST)
-                    self.state["best"] = monitored
-                    self.state["best_epoch"] = int(epoch)
-            self.run.write_history(self.rows)
-        self.state.update(
-            phase=self.phase,
-            phase_index=self.names.index(self.phase),
-            epoch=int(epoch) + 1,
-            updated=time.strftime("%Y-%m-%dT%H:%M:%S"),
-        )
-        if self.chief:
-            self.run.write_state(self.state)
+            self.run.write_history(self.rows)  # cut back to the committed epochs on resume
+            self.run.commit_checkpoint(state, self.model, improved=improved, random_state=random_state,
+                                       save_last=self.checkpoint.save_last)
+        self.state.update(state)
 
 
 def _model_targets_as_dict(model) -> bool:
@@ -402,14 +469,8 @@ def _build_head(config: StaDNetConfig, data: TrainingData, num_classes: int):
     )
 
 
-def _load_model(path, compile=True):
-    import stadnet_keras.models  # noqa: F401  (registers the custom layers)
-
-    return keras.saving.load_model(os.fspath(path), compile=compile, safe_mode=True)
-
-
 def _resume_model(run: RunDirectory, state: dict, config: StaDNetConfig):
-    """`(model, optimizer)` of `checkpoints/last.keras`, the optimizer that of the phase it stopped in.
+    """`(model, optimizer)` of the committed checkpoint's `last.keras`, the optimizer that of the phase it stopped in.
 
     A :class:`~stadnet_keras.models.stadnet.StaDNetHead` is rebuilt from its constructor
     arguments, which leave out the per-layer trainability of the phase it was saved in.
@@ -419,9 +480,13 @@ def _resume_model(run: RunDirectory, state: dict, config: StaDNetConfig):
     interrupted run stopped.
     """
     training = config.training
-    model = _load_model(run.file(RunDirectory.LAST), compile=False)
+    files = run.resume_files()
+    model = load_keras(files["last"], "checkpoint", kind="head")
+    random_state = run.random_state()
     phase = state.get("phase")
     if phase is None:
+        if random_state is not None:
+            restore_random_state(random_state, model)
         return model, None
     set_phase_trainable(model, phase, train_cnn=training.train_cnn)
     if phase == PRETRAIN:
@@ -430,7 +495,9 @@ def _resume_model(run: RunDirectory, state: dict, config: StaDNetConfig):
         optimizer = make_optimizer(training.learning_rate, training.decay)
     model.compile(optimizer=optimizer, loss="sparse_categorical_crossentropy", metrics=["accuracy"])
     optimizer.build(model.trainable_variables)
-    model.load_weights(os.fspath(run.file(RunDirectory.LAST)))
+    model.load_weights(os.fspath(files["last"]))
+    if random_state is not None:  # last: loading drew new dropout seeds from Python's generator
+        restore_random_state(random_state, model)
     return model, optimizer
 
 
@@ -479,8 +546,9 @@ def _write_run_files(run: RunDirectory, config: StaDNetConfig, data: TrainingDat
 
 
 # --------------------------------------------------------------------------- train
-def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None, callbacks=None, command=None) -> dict:
-    """Run (or resume) a training run into `run_dir`.
+def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None, callbacks=None, command=None,
+          wait: bool = False) -> dict:
+    """Run (or resume) a training run into `run_dir`, holding the run directory's lock.
 
     Args:
         config: the resolved `StaDNetConfig`.
@@ -490,6 +558,10 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
         embeddings: embeddings file(s), overriding `config.data.embeddings`.
         callbacks: extra Keras callbacks for every stage.
         command: the command line recorded in `run.json` (default: `sys.argv`).
+        wait: when another process trains into `run_dir` (it holds `RUN.lock`, see
+            :class:`stadnet_keras.locks.OutputLock`), wait for it instead of raising
+            :class:`~stadnet_keras.locks.LockedError` ("RUN is locked by train (pid N on
+            HOST) since TIME").
 
     Returns:
         dict with `run_dir`, `epoch` (epochs completed), `history` (rows of
@@ -503,21 +575,32 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     train(load_config("demo"), "runs/demo", embeddings="embeddings.h5")
     ```
     """
-    from stadnet_keras.models.stadnet import replace_classifier
+    from stadnet_keras.locks import OutputLock
 
     run = RunDirectory(run_dir)
-    run_dir = run.path
     if embeddings is not None:
         config = copy.deepcopy(config)
         items = [embeddings] if isinstance(embeddings, (str, os.PathLike)) else list(embeddings)
         config.data.embeddings = [os.fspath(item) for item in items]
+    strategy = make_strategy(config.training.strategy)
+    chief = is_chief(strategy)  # non-chief workers write nothing: only the chief locks the run
+    with OutputLock(run.path, command="train", wait=wait) if chief else contextlib.nullcontext():
+        return _train(config, run, resume, callbacks, command, strategy, chief)
+
+
+def _train(config: StaDNetConfig, run: RunDirectory, resume: bool, callbacks, command, strategy, chief: bool) -> dict:
+    """:func:`train` once the run directory is locked."""
+    from stadnet_keras.models.stadnet import replace_classifier
+
+    run_dir = run.path
     state = run.state()
     if resume:
         if state is None:
             raise ValueError(f"{run_dir}: nothing to resume (no state.json). Received: --resume")
-        if state.get("epoch", 0) > 0 and not run.file(RunDirectory.LAST).exists():
+        if state.get("epoch", 0) > 0 and run.resume_files()["last"] is None:
             raise ValueError(
-                f"{run.file(RunDirectory.LAST)}: checkpoint missing, cannot resume. Received: state epoch {state.get('epoch')}"
+                f"{run.latest_checkpoint() or run.file(RunDirectory.LAST)}: checkpoint missing (last.keras), cannot "
+                f"resume. Received: state epoch {state.get('epoch')}"
             )
     else:
         if state is not None:
@@ -525,10 +608,10 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
                 f"{run_dir}: already holds a run (state.json); use --resume or another --run. Received: {run_dir}"
             )
         state = {"phase": None, "phase_index": -1, "epoch": 0, "transferred": False, "best": None, "finished": False}
+    if chief:
+        run.clean_temporary()  # what a killed run of this directory left (its own temporary names only)
 
     training = config.training
-    strategy = make_strategy(training.strategy)
-    chief = is_chief(strategy)
     keras.utils.set_random_seed(int(training.seed))
     data = load_training_data(config, config.data.embeddings)
     schedule = schedule_for(config)
@@ -555,7 +638,7 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
         elif schedule and schedule[0].name == PRETRAIN:
             model = _build_head(config, data, len(data.pretrain_classes))
         elif training.init_from:
-            source = _load_model(Path(training.init_from).expanduser(), compile=False)
+            source = load_keras(Path(training.init_from).expanduser(), "init_from head", kind="head")
             model = replace_classifier(source, data.num_classes)
             state["transferred"] = True
         else:
@@ -600,6 +683,10 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     # ---------------------------------------------------------------- transfer + phases
     if finished and not state.get("transferred"):
         if chief:
+            classes = len(data.pretrain_classes or [])
+            if getattr(model, "num_classes", classes) != classes:  # the committed checkpoint is the pre-trained head
+                raise RuntimeError(f"{run.file(RunDirectory.PRETRAIN)}: the model to save has {model.num_classes} "
+                                   f"outputs, the pre-training {classes}. Received: {model.name!r}")
             run.save_model(model, RunDirectory.PRETRAIN)
         with strategy.scope():
             model = replace_classifier(model, data.num_classes)

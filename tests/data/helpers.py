@@ -29,7 +29,7 @@ class BodyScaledDepth:
 
 
 def random_features(path, num_samples=10, size=8, sequence_length=6, splits=None, labels=None, seed=0,
-                    class_names=("a", "b", "c"), static=False):
+                    class_names=("a", "b", "c"), static=False, video_prefix="v"):
     """Write a small features file of random content; returns the arrays written."""
     from stadnet_keras.data.hdf5 import features_writer
 
@@ -43,7 +43,7 @@ def random_features(path, num_samples=10, size=8, sequence_length=6, splits=None
         "hand_present": rng.integers(0, 2, size=(num_samples, sequence_length, 2), dtype=np.uint8),
         "label": labels,
         "length": rng.integers(1, sequence_length + 4, size=num_samples).astype(np.int16),
-        "video": np.array([f"v/{index:03d}.avi" for index in range(num_samples)], object),
+        "video": np.array([f"{video_prefix}/{index:03d}.avi" for index in range(num_samples)], object),
         "split": np.array(splits, object),
         "fps": np.full(num_samples, 10.0, np.float32),
     }

@@ -64,7 +64,7 @@ def test_other_layouts_are_copied_as_values_and_missing_chunks_as_the_fill(tmp_p
 
 def test_merge_copies_chunks_and_equals_the_concatenation(tmp_path):
     first = random_features(tmp_path / "a.h5", num_samples=3, size=16, sequence_length=6, seed=3)
-    second = random_features(tmp_path / "b.h5", num_samples=2, size=16, sequence_length=6, seed=4)
+    second = random_features(tmp_path / "b.h5", num_samples=2, size=16, sequence_length=6, seed=4, video_prefix="w")
     merged = read_all(merge_files([tmp_path / "a.h5", tmp_path / "b.h5"], tmp_path / "merged.h5"))
     for name in SCHEMA:
         assert np.array_equal(merged[name], np.concatenate([np.asarray(first[name]), np.asarray(second[name])])), name

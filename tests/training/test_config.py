@@ -132,12 +132,12 @@ def test_unknown_key_error_lists_valid_keys():
         ("model.cell=rnn", "lstm, gru"),
         ("training.phases.head=-1", ">= 0"),
         ("model.rnn_units=[]", "at least one"),
-        ("prepare.crop_size=64", "'prepare.crop_size' must be >= 75"),
-        ("static_detector.input_size=32", "'static_detector.input_size' must be >= 75"),
+        ("prepare.crop_size=64", "prepare.crop_size must be an integer >= 75"),
+        ("static_detector.input_size=32", "static_detector.input_size must be an integer >= 75"),
         ("prepare.layout=mine", "paper, released"),
-        ("prepare.workers=0", "'prepare.workers' must be >= 1"),
-        ("static_detector.epochs=-1", "'static_detector.epochs' must be >= 0"),
-        ("static_detector.learning_rate=0", "must be > 0"),
+        ("prepare.workers=0", "prepare.workers must be an integer >= 1"),
+        ("static_detector.epochs=-1", "static_detector.epochs must be an integer >= 0"),
+        ("static_detector.learning_rate=0", "must be a finite number > 0"),
     ],
 )
 def test_bad_values_raise(override, fragment):
@@ -197,3 +197,14 @@ def test_every_pipeline_value_of_a_preset_says_where_it_comes_from_or_is_the_dem
     else:  # the other presets comment what differs from ChaLearn
         assert set(uncommented) <= {f"prepare.{key}" for key in ("layout", "min_frames", "workers")} | {
             f"static_detector.{key}" for key in ("batch_size", "learning_rate", "run_eagerly", "embed_batch_size")}
+
+
+def test_prepare_workers_takes_a_count_or_auto():
+    from stadnet_keras.config import load_config
+
+    assert load_config("demo", ["prepare.workers=auto"]).prepare.workers == "auto"
+    assert load_config("demo", ["prepare.workers=3"]).prepare.workers == 3
+    with pytest.raises(ValueError, match=r"prepare.workers must be an integer >= 1 or auto. Received: 'many'"):
+        load_config("demo", ["prepare.workers=many"])
+    with pytest.raises(ValueError, match=r"prepare.workers must be an integer >= 1 .*Received: 0"):
+        load_config("demo", ["prepare.workers=0"])

@@ -1,0 +1,69 @@
+"""Helpers of the data-pipeline fault tests: a tiny synthetic set, its prepare settings, a toy detector."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+PROJECT = Path(__file__).resolve().parents[2]
+SIZE = 75
+
+HOLD_LOCK = """
+import sys, time
+from stadnet_keras.locks import OutputLock
+with OutputLock(sys.argv[1], command=sys.argv[2]):
+    print("held", flush=True)
+    time.sleep(float(sys.argv[3]))
+"""
+
+
+def tiny_set(root, videos_per_class=1):
+    """A 2x2 synthetic IsoGD-format set of ``4 * videos_per_class`` training videos (12-14 frames)."""
+    from stadnet_keras.data.synthetic import write_synthetic_dataset
+
+    return write_synthetic_dataset(root, classes="2x2", videos_per_class=videos_per_class, valid_per_class=0,
+                                   test_per_class=0, min_frames=12, max_frames=14, seed=3)
+
+
+def prepare_config(synth):
+    from stadnet_keras.data.prepare import PrepareConfig
+
+    return PrepareConfig(size=SIZE, sequence_length=8, pose_root=synth.root / "pose")
+
+
+def prepare_arguments(synth, out, *extra):
+    """``stadnet prepare`` arguments for the set (OpenPose JSON, 75-px crops, 8 frames)."""
+    return ["prepare", "--isogd", str(synth.root), "--pose-root", str(synth.root / "pose"), "--out", str(out),
+            "--size", str(SIZE), "--sequence-length", "8", "--no-progress", *extra]
+
+
+def hold_lock(output, command="prepare", seconds=60.0):
+    """A subprocess holding ``output``'s lock for ``seconds``; returns it once it holds the lock."""
+    process = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, str(output), command, str(seconds)],
+                               stdout=subprocess.PIPE, text=True, cwd=PROJECT)
+    assert process.stdout.readline().strip() == "held"
+    return process
+
+
+def toy_detector(size=8, seed=0):
+    """A Keras model with the static detector's outputs (``embedding`` 4-d, ``static_gesture`` 3 classes)."""
+    import keras
+
+    keras.utils.set_random_seed(seed)
+    inputs = keras.Input((size, size, 3))
+    flat = keras.layers.Flatten()(inputs)
+    embedding = keras.layers.Dense(4, name="embedding")(flat)
+    static = keras.layers.Dense(3, activation="softmax", name="static_gesture")(embedding)
+    return keras.Model(inputs, {"embedding": embedding, "static_gesture": static}, name="toy")  # one name: a retrained file
+
+
+def wait_until(condition, timeout=60.0, interval=0.05):
+    """Poll ``condition()`` until true; returns its last value."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = condition()
+        if value or time.monotonic() > deadline:
+            return value
+        time.sleep(interval)
