@@ -17,6 +17,19 @@ results written as soon as they come out:
   (:class:`FrameCounter`: one updating line in a terminal, a line every 10 s in a log;
   ``--no-progress`` turns it off).
 
+By default the stream is pipelined (:class:`stadnet_keras.inference.pipelined.PipelinedStream`):
+a reader, a pose thread (the backend is built and used there only) and a recognition
+thread, with queues of ``--queue-size`` frames between them. ``--drop auto|yes|no``: a full
+queue drops its oldest frame, counted (``auto``: yes for a camera, no for a file, which
+can wait); ``--realtime`` releases a file's frames at its frame rate as a camera would;
+``--no-pipeline`` runs everything in one thread (the same records when nothing is
+dropped). When frames were dropped, the JSONL frame records of later frames carry
+``source_frame`` (the index in the source; ``frame`` counts the frames processed) and
+gesture records ``source_start`` / ``source_end``. ``--show`` opens an OpenCV window with
+the overlay and the current fps where a display exists (:func:`display_problem`; one line
+``no display; --show ignored`` otherwise); q or Esc in the window ends the stream. The
+latency summary adds fps in / out, drops and the end-to-end delay per frame.
+
 The pose backend and the depth weights come from the pipeline config (``prepare.backend``,
 ``depth.weights``; ``--config``, ``--set``) unless given as options; with ``--config`` /
 ``--set``, a config whose crop size differs from the run's detector is an error.
@@ -35,6 +48,7 @@ the frame rate.
 Example:
     ``stadnet stream --source 0 --run runs/demo/train --jsonl live.jsonl``
     ``stadnet stream --source clip.avi --pose-dir clip_pose/ --run RUN --render overlay.webm``
+    ``stadnet stream --source clip.avi --run RUN --realtime --drop yes --show``
 """
 
 from __future__ import annotations
@@ -49,11 +63,15 @@ from stadnet_keras.commands.options import (
     add_config_options,
     add_person_option,
     add_pose_format_option,
+    check_output_file,
     check_run_crop_size,
     depth_estimators,
     given_or,
     load_command_config,
 )
+
+#: ``--drop``: ``auto`` drops frames from a camera (it cannot wait) and never from a file.
+DROP_CHOICES = ("auto", "yes", "no")
 
 SPOTTING_OPTIONS = (
     ("start_threshold", float, "smoothed energy that opens a gesture, normalised px/s"),
@@ -87,6 +105,17 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
     parser.add_argument("--no-frames", action="store_true", help="leave the per-frame records out of the JSONL")
     parser.add_argument("--no-progress", action="store_true", help="no frame counter on stderr")
+    group = parser.add_argument_group("pipeline (reader, pose and recognition threads with bounded queues)")
+    group.add_argument("--no-pipeline", action="store_true",
+                       help="one thread: pose, crops, CNN and head one after the other for each frame")
+    group.add_argument("--queue-size", type=int, default=2, help="frames each queue between the stages holds (default 2)")
+    group.add_argument("--drop", choices=DROP_CHOICES, default="auto",
+                       help="drop the oldest queued frame (counted) when a stage falls behind instead of waiting: "
+                            "auto (default) = yes for a camera, no for a file")
+    group.add_argument("--realtime", action="store_true",
+                       help="release a file's frames at its frame rate, as a camera would (with --drop yes: its drops)")
+    group.add_argument("--show", action="store_true",
+                       help="preview window with the overlay and the current fps (needs a display; q or Esc stops)")
     group = parser.add_argument_group("gesture spotting (frame counts for 10 fps, scaled to the source's rate unless given)")
     for name, kind, text in SPOTTING_OPTIONS:
         group.add_argument(f"--{name.replace('_', '-')}", type=kind, default=None,
@@ -313,6 +342,118 @@ def _event_line(event, fps: float) -> str:
             f"(+{event.delay_frames} frames, {event.delay_ms:.0f} ms)")
 
 
+# --------------------------------------------------------------------------- preview
+def drop_policy(choice: str, is_camera: bool) -> bool:
+    """``--drop``: whether a full queue drops frames (``auto``: a camera yes, a file no).
+
+    Example:
+    >>> drop_policy("auto", is_camera=True), drop_policy("auto", is_camera=False), drop_policy("yes", False)
+    (True, False, True)
+    """
+    if choice not in DROP_CHOICES:
+        raise ValueError(f"--drop must be one of {', '.join(DROP_CHOICES)}. Received: {choice!r}")
+    return is_camera if choice == "auto" else choice == "yes"
+
+
+def display_problem(environ=None, platform: str | None = None, probe=None) -> str | None:
+    """Why ``--show`` cannot open a window here (one line ending in "--show ignored"), or None when it can.
+
+    On Linux a display needs ``DISPLAY`` or ``WAYLAND_DISPLAY``; the installed OpenCV must
+    have a GUI backend (``opencv-contrib-python`` has Qt 5; a headless build has none).
+    Because Qt aborts the whole process when it cannot reach the display, the window is
+    first opened by ``probe`` (default: a short-lived ``python -c`` that opens and closes
+    one), never in this process.
+
+    Args:
+        environ: the environment (default ``os.environ``).
+        platform: ``sys.platform`` (default the running one).
+        probe: callable returning None when a window opens, else the reason (tests).
+    """
+    environ = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    if platform.startswith("linux") and not (environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY")):
+        return "no display; --show ignored"
+    try:
+        import cv2
+    except ImportError as error:  # pragma: no cover - OpenCV is a dependency
+        return f"OpenCV cannot be imported ({error}); --show ignored"
+    gui = next((line.split(":", 1)[1].strip() for line in cv2.getBuildInformation().splitlines()
+                if line.strip().startswith("GUI:")), "")
+    if not hasattr(cv2, "imshow") or gui.upper() in ("", "NONE"):
+        return "this OpenCV build has no window support (headless); --show ignored"
+    reason = (probe or _probe_window)()
+    return None if reason is None else f"no display ({reason}); --show ignored"
+
+
+def _probe_window() -> str | None:
+    import subprocess
+
+    code = "import cv2; cv2.namedWindow('stadnet-probe'); cv2.waitKey(1); cv2.destroyAllWindows()"
+    try:
+        completed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as error:
+        return f"OpenCV window test failed: {error}"
+    if completed.returncode == 0:
+        return None
+    lines = [line.strip() for line in (completed.stderr or "").splitlines() if line.strip()]
+    telling = [line for line in lines if "connect" in line.lower()] or lines  # Qt: "could not connect to display :1"
+    return telling[0] if telling else f"OpenCV window test exited with {completed.returncode}"
+
+
+class Preview:
+    """``--show``: an OpenCV window with the overlay frames and the current processing rate.
+
+    Args:
+        title: window title.
+        window: frames the rate is measured over.
+        clock: time source (``time.perf_counter``).
+    """
+
+    def __init__(self, title: str = "stadnet stream", window: int = 30, clock=None):
+        import collections
+        import time
+
+        self.title = title
+        self.clock = clock or time.perf_counter
+        self.times = collections.deque(maxlen=max(2, int(window)))
+
+    def fps(self) -> float:
+        """Frames shown per second over the last ``window`` frames (0 before two)."""
+        if len(self.times) < 2 or self.times[-1] <= self.times[0]:
+            return 0.0
+        return (len(self.times) - 1) / (self.times[-1] - self.times[0])
+
+    def annotate(self, rgb):
+        """A copy of the overlay frame with the current fps written in its top-right corner (BGR for OpenCV)."""
+        import cv2
+
+        self.times.append(self.clock())
+        bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+        text = f"{self.fps():.1f} fps"
+        (width, _), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.6, 2)
+        cv2.putText(bgr, text, (bgr.shape[1] - width - 8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 255, 255), 2,
+                    cv2.LINE_AA)
+        return bgr
+
+    def show(self, rgb) -> bool:
+        """Show one frame; False when the viewer asked to stop (q, Esc or the window closed)."""
+        import cv2
+
+        cv2.imshow(self.title, self.annotate(rgb))
+        key = cv2.waitKey(1) & 0xFF
+        closed = cv2.getWindowProperty(self.title, cv2.WND_PROP_VISIBLE) < 1
+        return not (key in (ord("q"), 27) or closed)
+
+    def close(self) -> None:
+        import cv2
+
+        try:
+            cv2.destroyWindow(self.title)
+            cv2.waitKey(1)
+        except cv2.error:  # the viewer closed it already
+            pass
+
+
 # --------------------------------------------------------------------------- command
 def spotting_from_args(args, fps: float):
     """The :class:`SpottingConfig` of the command line: defaults scaled to ``fps``, then the given options."""
@@ -329,36 +470,77 @@ def spotting_from_args(args, fps: float):
         raise ValueError(f"spotting options: {error}") from None
 
 
+def _check_pipeline_options(args, is_camera: bool) -> bool:
+    """Validate ``--queue-size`` / ``--drop``; returns the drop policy."""
+    if args.queue_size < 1:
+        raise ValueError(f"--queue-size must be >= 1. Received: {args.queue_size}")
+    if args.realtime and is_camera:
+        print("stream: --realtime paces files; a camera paces itself (ignored)", file=sys.stderr)
+    return drop_policy(args.drop, is_camera)
+
+
+def _pose_factory(backend_name: str, person):
+    """A backend factory for the pose thread (the MediaPipe graph is built and used there only)."""
+    def build():
+        from stadnet_keras.pose.backends import get_backend
+
+        return get_backend(backend_name, person=person)
+
+    return build
+
+
+def _mode_text(args, drop: bool, pacing) -> str:
+    mode = "one thread" if args.no_pipeline else f"pipelined (pose | recognition threads, queues of {args.queue_size})"
+    return f"{mode}, drop {'on' if drop else 'off'}" + (f", paced at {pacing:g} fps" if pacing else "")
+
+
 def run(args) -> int:
     from stadnet_keras.inference.live import StreamRecognizer
+    from stadnet_keras.inference.pipelined import PipelinedStream
     from stadnet_keras.video import VideoWriter
 
     if args.max_frames is not None and args.max_frames < 1:
         raise ValueError(f"--max-frames must be >= 1. Received: {args.max_frames}")
+    check_output_file(args.jsonl, "--jsonl", "events.jsonl")
+    check_output_file(args.render, "--render", "overlay.webm")
     config = load_command_config(args)
     backend_name = given_or(args.backend, config.prepare.backend)
     capture, is_camera, name = open_source(args.source)
-    recognizer = jsonl = sink = None
+    recognizer = stream = jsonl = sink = preview = None
     finished = interrupted = False
+    state = {"last": None, "pose_ended": False, "viewer_stopped": False}
     try:
+        drop = _check_pipeline_options(args, is_camera)
         fps = _source_fps(capture, args.fps, is_camera)
         first = _read_first(capture, name)
         height, width = first.shape[:2]
         keypoints = (_openpose_keypoints(args.pose_dir, fps, width, height, args.pose_format, args.person)
                      if args.pose_dir else None)
+        if args.show:
+            problem = display_problem()
+            if problem is not None:
+                print(f"stream: {problem}", file=sys.stderr)
+            else:
+                preview = Preview()
         spotting = spotting_from_args(args, fps)
+        # pipelined: the pose backend is built inside the pose thread, not by the recognizer
+        own_backend = keypoints is None and args.no_pipeline
         recognizer = StreamRecognizer.from_run(
             args.run, fps=fps, frame_height=height, spotting=spotting,
-            backend=None if keypoints is not None else backend_name, depth_estimators=depth_estimators(args, config),
-            top_k=args.top_k, keep_images=args.render is not None, person=args.person,
+            backend=backend_name if own_backend else None, depth_estimators=depth_estimators(args, config),
+            top_k=args.top_k, keep_images=args.render is not None or preview is not None, person=args.person,
         )
         check_run_crop_size(args, config, recognizer.image_size, args.run)
+        pacing = fps if args.realtime and not is_camera else None
+        stream = PipelinedStream(
+            recognizer, queue_size=args.queue_size, drop=drop, realtime_fps=pacing, threaded=not args.no_pipeline,
+            pose_factory=None if keypoints is not None or own_backend else _pose_factory(backend_name, args.person),
+        )
         print(f"stream: {name}, {width}x{height} at {fps:g} fps, pose from "
-              f"{'pose file(s) ' + str(args.pose_dir) if keypoints is not None else backend_name}; {spotting}",
-              file=sys.stderr)
+              f"{'pose file(s) ' + str(args.pose_dir) if keypoints is not None else backend_name}; "
+              f"{_mode_text(args, drop, pacing)}; {spotting}", file=sys.stderr)
         jsonl = _AtomicText(args.jsonl) if args.jsonl else None
         sink = VideoWriter(args.render, fps) if args.render else None
-        state = {"last": None}
         counter = None if args.no_progress else FrameCounter(None if is_camera else _frame_count(capture, args.max_frames))
 
         def emit(results, events):
@@ -369,36 +551,61 @@ def run(args) -> int:
             for event in events:
                 print(_event_line(event, fps), flush=True)
             for result in results:
+                source_frame = stream.source_frame(result.frame)
                 if jsonl is not None and not args.no_frames:
-                    jsonl.write(result.to_json())
-                if sink is not None:
+                    record = result.to_json()
+                    if source_frame != result.frame:  # frames were dropped before this one
+                        record["source_frame"] = source_frame
+                    jsonl.write(record)
+                if sink is not None or preview is not None:
                     shown = state["last"]
                     for event in events:  # a gesture that ended at or before this frame is known by now
                         if event.end <= result.frame:
                             shown = event
-                    sink.write(render_frame(result, fps, shown, width, height))
+                    image = render_frame(result, fps, shown, width, height)
+                    if sink is not None:
+                        sink.write(image)
+                    if preview is not None and not preview.show(image) and not state["viewer_stopped"]:
+                        state["viewer_stopped"] = True
+                        stream.stop()
             for event in events:
                 if jsonl is not None:
-                    jsonl.write(event.to_json())
+                    record = event.to_json()
+                    source = (stream.source_frame(event.start), stream.source_frame(event.end))
+                    if source != (event.start, event.end):
+                        record["source_start"], record["source_end"] = source
+                    jsonl.write(record)
                 state["last"] = event
             if jsonl is not None:
                 jsonl.flush()
 
-        try:
+        def frames():
             for index, rgb in enumerate(_frames(capture, first, args.max_frames)):
                 if keypoints is not None and index >= len(keypoints):
-                    print(f"stream: the pose in {args.pose_dir} ends at frame {len(keypoints)}; stopping there",
-                          file=sys.stderr)
-                    break
-                emit(*recognizer.push(rgb, None if keypoints is None else keypoints[index]))
-        except KeyboardInterrupt:  # the normal way to stop a camera
-            interrupted = True
-        emit(*recognizer.finish())
+                    state["pose_ended"] = True
+                    return
+                yield rgb
+
+        with stream.start(frames(), keypoints):
+            try:
+                for outputs in stream:
+                    emit(*outputs)
+            except KeyboardInterrupt:  # the normal way to stop a camera: the frames in flight still come out
+                interrupted = True
+                stream.stop()
+                for outputs in stream:
+                    emit(*outputs)
+        if state["pose_ended"]:
+            print(f"stream: the pose in {args.pose_dir} ends at frame {len(keypoints)}; stopped there", file=sys.stderr)
         if counter is not None:
             counter.close()
         finished = True
     finally:
+        if stream is not None:
+            stream.close()
         capture.release()
+        if preview is not None:
+            preview.close()
         if jsonl is not None:
             if finished:
                 jsonl.close()
@@ -409,9 +616,11 @@ def run(args) -> int:
         backend = getattr(recognizer, "backend", None)
         if backend is not None and hasattr(backend, "close"):
             backend.close()
-    print(recognizer.format_latency())
+    print(stream.format_latency())
     outputs = [f"{label} {path}" for label, path in (("records", args.jsonl), ("overlay", args.render)) if path]
+    dropped = stream.frames_dropped
     print(f"stream: {len(recognizer.events)} gestures in {recognizer.latency_summary()['frames']} frames"
+          + (f" ({dropped} dropped)" if dropped else "")
           + ("; interrupted" if interrupted else "") + (f"; wrote {', '.join(outputs)}" if outputs else ""),
           file=sys.stderr)
     return 0

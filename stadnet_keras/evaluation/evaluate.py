@@ -232,7 +232,7 @@ def evaluate_run(
     threshold: float = metrics_lib.PAPER_THRESHOLD,
     timing_repeats: int = 20,
     timing_warmup: int = 3,
-    timing_modes=("predict", "predict_on_batch"),
+    timing_modes=("predict", "predict_on_batch", "fast"),
     end_to_end=None,
     end_to_end_videos=None,
     synthetic: bool | None = None,
@@ -256,7 +256,8 @@ def evaluate_run(
         timing_modes: ways of calling the head that are timed (see
             :func:`~stadnet_keras.evaluation.timing.time_head_per_video`): ``predict``
             is the authors' way, ``predict_on_batch`` the model without Keras 3's
-            per-call ``predict`` overhead.
+            per-call ``predict`` overhead, ``fast`` the head's hoisted maths
+            (:class:`~stadnet_keras.models.fast_head.FastHead`, issue 15).
         end_to_end: optional callable ``video -> prediction`` timed on
             ``end_to_end_videos`` (the whole pipeline, e.g. from ``inference``).
         end_to_end_videos: videos given to ``end_to_end``.

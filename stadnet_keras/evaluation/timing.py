@@ -5,7 +5,10 @@ code times one ``predict`` of the head on precomputed embeddings (DESIGN §9). W
 measure both:
 
 - :func:`time_head_per_video` — the paper's way: the head model on precomputed
-  embeddings + pose of one video (batch 1), median over repeats after warm-up;
+  embeddings + pose of one video (batch 1), median over repeats after warm-up; called
+  as Keras does (``predict``, ``predict_on_batch``, ``call``) or through
+  :class:`~stadnet_keras.models.fast_head.FastHead` (``fast``: the hoisted recurrent
+  maths near the weight-traffic bound, issue 15);
 - :func:`time_end_to_end` — a caller-supplied callable doing everything for one video
   (pose, depth, crops, CNN, head), so :mod:`stadnet_keras.inference` can plug in.
 
@@ -16,6 +19,7 @@ different machines are never compared blindly.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import platform
 import time
@@ -28,7 +32,8 @@ import numpy as np
 PAPER_TIMING_MS = 57.17
 PAPER_DEVICE = "2x NVIDIA GeForce GTX 1080, Intel Core i7-6800K"
 #: Ways of calling the head in :func:`time_head_per_video`.
-HEAD_TIMING_MODES = ("predict", "predict_on_batch", "call")
+HEAD_TIMING_MODES = ("predict", "predict_on_batch", "call", "fast")
+logger = logging.getLogger(__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,7 +181,10 @@ def time_head_per_video(
         mode: ``"predict"`` times ``model.predict(x, verbose=0)`` as the authors' code
             does (in Keras 3 this includes building a data pipeline on every call, tens
             of ms on a CPU); ``"predict_on_batch"`` times the compiled prediction step
-            alone; ``"call"`` times eager ``model(x, training=False)``.
+            alone; ``"call"`` times eager ``model(x, training=False)``; ``"fast"`` times
+            :meth:`FastHead.predict <stadnet_keras.models.fast_head.FastHead.predict>` built
+            from the model's weights (a model it does not support falls back to
+            ``predict_on_batch``, logged at debug level and named in ``method``).
         device: label to record (default: :func:`device_description`).
 
     Returns:
@@ -188,6 +196,16 @@ def time_head_per_video(
         raise ValueError(f"`mode` must be one of {', '.join(HEAD_TIMING_MODES)}. Received: mode={mode!r}")
     num_videos = _batch_size_of(inputs)
     arrays = {name: np.asarray(value) for name, value in inputs.items()}
+    label = mode
+    if mode == "fast":
+        from stadnet_keras.models.fast_head import FastHead
+
+        fast = FastHead.from_head(model)
+        if fast is None:
+            logger.debug("time_head_per_video: FastHead does not support %r; timing predict_on_batch", model)
+            mode, label = "predict_on_batch", "fast unavailable: predict_on_batch"
+        else:
+            model = fast
 
     def one(index):
         sample = model_input({name: value[index : index + 1] for name, value in arrays.items()}, model)
@@ -195,6 +213,8 @@ def time_head_per_video(
             return model.predict(sample, verbose=0)
         if mode == "predict_on_batch":
             return model.predict_on_batch(sample)
+        if mode == "fast":
+            return model.predict(sample)
         return model(sample, training=False)
 
     for step in range(warmup):
@@ -207,7 +227,7 @@ def time_head_per_video(
         _materialise(result)
         times.append(time.perf_counter() - sample_start)
     return TimingResult.from_times(
-        f"head (precomputed embeddings, batch 1, {mode})",
+        f"head (precomputed embeddings, batch 1, {label})",
         times,
         warmup,
         num_videos,

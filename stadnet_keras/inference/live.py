@@ -16,13 +16,20 @@ The per-frame path, for each frame that comes in (:meth:`StreamRecognizer.push`)
 4. the motion energy of the scale-normalised skeleton between this frame and the
    previous one (:func:`stadnet_keras.spotting.motion_energy`) feeds the
    :class:`~stadnet_keras.spotting.MotionSpotter`;
-5. when the spotter closes a segment, ``x_dyn`` is computed over the segment's buffered
-   joints exactly as for an isolated clip (``dynamic_features`` with edge replication at
-   the segment's ends), padded / trimmed to ``T`` together with the cached embeddings,
-   and the StaDNet head classifies it: a :class:`GestureEvent`.
+5. **incremental recurrent state** (issue 15): from the frame a candidate segment starts,
+   each frame advances the head's recurrent layers by one step
+   (:meth:`stadnet_keras.models.fast_head.FastHead.step`, the head's own weights); when
+   the spotter closes the segment, its class comes from the state at its end
+   (:meth:`~stadnet_keras.models.fast_head.FastHead.classify`): a :class:`GestureEvent`,
+   with no window re-run. ``x_dyn`` is the segment's alone, as for an isolated clip
+   (``dynamic_features`` with edge replication at the segment's ends, see
+   :class:`StreamRecognizer` for how the stream waits for the two frames a row needs).
 
-A new frame therefore costs two CNN passes (one batch of two), never a whole window; the
-head runs once per spotted gesture on cached embeddings.
+A new frame therefore costs two CNN passes (one batch of two) and, inside a candidate
+segment, one recurrent step; a closed gesture costs at most two more steps and the
+classifier. A head :class:`~stadnet_keras.models.fast_head.FastHead` does not reproduce
+(an unknown layer, a wrapper object), or ``incremental=False``, falls back to the old
+path: the segment padded / trimmed to ``T`` and re-run through the Keras head.
 
 **Depth in a stream.** Offline, a frame whose joints do not allow a depth estimate takes
 the estimate of the *nearest* valid frame, which may lie in the future. A stream cannot
@@ -31,8 +38,10 @@ single-frame fallback before the first one). Where every frame is valid, streami
 offline depths are identical.
 
 **Latency.** :meth:`StreamRecognizer.latency_summary` gives the per-frame processing time
-(pose backend included when it runs), its parts (pose, CNN), the head time per gesture,
-and the end-of-gesture-to-report delay: ``delay_frames`` (frames that arrived after the
+(pose backend included when it runs), its parts (pose, CNN, ``step_ms``: the recurrent
+steps of a frame inside a candidate segment), the head time per gesture (``head_ms``: the
+closing steps and the classifier, or the window re-run on the fallback path), and the
+end-of-gesture-to-report delay: ``delay_frames`` (frames that arrived after the
 gesture's last frame before it was reported: the filter delay ``(K - 1) / 2`` plus the
 spotter's ``stop_frames``), ``delay_ms`` (those frames at the stream's frame rate plus the
 compute time of the reporting frame: the delay of a live camera when processing keeps up)
@@ -54,6 +63,8 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import itertools
+import logging
 import time
 from typing import Iterable, Iterator
 
@@ -69,6 +80,9 @@ from stadnet_keras.pose.filter import PoseStreamFilter
 from stadnet_keras.spotting import MotionSpotter, Segment, SpottingConfig, motion_energy
 
 _DEPTH_KEYS = ("neck", "left", "right")
+#: frames on each side a row of ``x_dyn`` reads (accelerations use ``k ± 2``)
+_FEATURE_REACH = 2
+logger = logging.getLogger(__name__)
 
 
 def _stats(values) -> dict:
@@ -162,9 +176,31 @@ class StreamRecognizer:
     skeleton filter delays the output by ``(K - 1) / 2`` frames. For each filtered frame
     the static detector runs once on both hand crops (one batch of two) and the
     embeddings, joints and Neck depth go to a ring buffer of ``buffer_frames`` frames.
-    When the spotter closes a segment, ``x_dyn`` is computed over the segment (as for an
-    isolated clip), padded / trimmed to ``T`` with the cached embeddings, and the head
-    classifies it (see the module docstring).
+
+    **Incremental classification** (``incremental=True``, the default when
+    :class:`~stadnet_keras.models.fast_head.FastHead` supports the head). The spotter
+    knows a segment's start ``s`` ``start_frames - 1`` frames after it; from then on each
+    frame ``f`` advances the recurrent state by frame ``f - 2`` (row ``k`` of ``x_dyn``
+    reads frames ``k - 2 … k + 2``, clipped at ``s``), from the buffered embeddings and
+    joints. The spotter closes a segment ``s … e`` ``stop_frames`` frames after ``e``, so
+    the state is carried tentatively past ``e``; the states of the last
+    ``stop_frames + 3`` frames are kept, and at the close the stream takes the state
+    after frame ``e - 2`` and steps frames ``e - 1``, ``e`` with rows computed over
+    ``s … e`` (edges replicated at ``e``). The class is ``classify`` of that state.
+
+    *What is classified* (the decision of issue 15): the segment's own frames, not
+    padded: frames ``s … min(e, s + T - 1)`` (a segment longer than ``T`` is classified
+    on its first ``T`` frames; the steps stop there). The offline path
+    (:meth:`segment_inputs`, the fallback) pads / trims symmetrically to ``T``, whose
+    leading padding and centred trim depend on the segment's length, unknown until its
+    end, so no step-by-step form can reproduce it. The streaming result equals the head
+    run on exactly these frames (:meth:`segment_frames`), and, for a head built with
+    ``use_mask=True`` and a segment of at most ``T`` frames, also the padded offline input
+    (masked padding leaves the state unchanged). A head without mask saw zero padding
+    in training; its streaming input has none.
+
+    :meth:`push` keeps its signature (``keypoints`` given = the pose stage done
+    elsewhere, e.g. in another thread), as do :meth:`finish` and :meth:`run`.
 
     Args:
         head: StaDNet head (inputs ``left_embedding``, ``right_embedding``, ``pose``).
@@ -182,6 +218,9 @@ class StreamRecognizer:
         top_k: dynamic gestures listed per event.
         filter_kwargs: skeleton-filter parameters (``window``, ``max_replacements``, …).
         keep_images: keep each frame's RGB image in its :class:`FrameResult` (for rendering).
+        incremental: classify from the carried recurrent state (above); False, or a head
+            ``FastHead`` does not support (logged at debug level), re-runs each segment's
+            padded window through the Keras head.
 
     Example:
     >>> recognizer = StreamRecognizer.from_run("RUN", fps=10, frame_height=240, backend=None)  # doctest: +SKIP
@@ -190,7 +229,7 @@ class StreamRecognizer:
 
     def __init__(self, head, static_detector, class_names, static_class_names, depth_estimators, fps: float,
                  frame_height: int, spotting: SpottingConfig | None = None, backend=None, layout: str = "paper",
-                 top_k: int = 5, filter_kwargs=None, keep_images: bool = True):
+                 top_k: int = 5, filter_kwargs=None, keep_images: bool = True, incremental: bool = True):
         if not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"StreamRecognizer: `fps` must be a positive number. Received: fps={fps!r}")
         if int(frame_height) < 1:
@@ -214,12 +253,26 @@ class StreamRecognizer:
         self.spotter = MotionSpotter(self.spotting)
         self.buffer_frames = int(self.spotting.max_length) + int(self.spotting.stop_frames) + 8
         self._reference_scale = np.float32(REFERENCE_HEIGHT / self.frame_height)
+        self.fast_head = None
+        if incremental:
+            from stadnet_keras.models.fast_head import FastHead
+
+            # NumPy, one BLAS thread: no tracing, and robust when the pose stage holds the other core
+            # (benchmarks/bench_head.py: 2 BLAS threads are slower on a loaded 2-core machine)
+            self.fast_head = FastHead.from_head(head, backend="numpy", threads=1)
+            if self.fast_head is None:
+                logger.debug("StreamRecognizer: the head is re-run per segment (no incremental state)")
         self.reset()
+
+    @property
+    def incremental(self) -> bool:
+        """Whether segments are classified from the carried recurrent state (else re-run)."""
+        return self.fast_head is not None
 
     @classmethod
     def from_run(cls, run_dir, fps: float, frame_height: int, spotting=None, backend="mediapipe",
                  depth_estimators=None, top_k: int = 5, filter_kwargs=None, keep_images: bool = True,
-                 warm_up: bool = True, person="center") -> "StreamRecognizer":
+                 warm_up: bool = True, person="center", incremental: bool = True) -> "StreamRecognizer":
         """A recognizer from a training run directory (``head.keras``, ``static_detector.keras``, …).
 
         Args:
@@ -236,6 +289,7 @@ class StreamRecognizer:
             warm_up: run both models once on zeros first (:meth:`warm_up`).
             person: with a backend name, whom it follows (``"center"``, ``"largest"``,
                 ``"left"``, ``"right"``, the rank from the image's left, ``None`` = full frame).
+            incremental: as in the constructor.
         """
         from stadnet_keras.inference.offline import load_run
 
@@ -251,22 +305,26 @@ class StreamRecognizer:
         recognizer = cls(artifacts.head, artifacts.static_detector, artifacts.class_names,
                          artifacts.static_class_names, depth_estimators, fps, frame_height, spotting=spotting,
                          backend=backend, layout=artifacts.layout, top_k=top_k, filter_kwargs=filter_kwargs,
-                         keep_images=keep_images)
+                         keep_images=keep_images, incremental=incremental)
         return recognizer.warm_up() if warm_up else recognizer
 
     def warm_up(self) -> "StreamRecognizer":
         """Trace the static detector and the head before the first frame; returns ``self``.
 
         Each model runs once on zeros of exactly the shapes and dtype :meth:`push` gives
-        it (a batch of two crops; one segment of ``T`` frames for every named head input,
-        :func:`head_input_shapes`), so neither the first frame nor the first gesture pays
-        for graph tracing (1.0-1.6 s for a 3 x 1024 head).
+        it (a batch of two crops; with incremental state, one recurrent step and the
+        classifier of the fast head; else one segment of ``T`` frames for every named head
+        input, :func:`head_input_shapes`), so neither the first frame nor the first gesture
+        pays for graph tracing (1.0-1.6 s for a 3 x 1024 Keras head).
 
         Example:
         >>> recognizer = StreamRecognizer(head, detector, names, static_names, depth, fps=10, frame_height=240)  # doctest: +SKIP
         >>> recognizer.warm_up().push(rgb, keypoints)                                                            # doctest: +SKIP
         """
         self.static_detector.predict_on_batch(np.zeros((2, self.image_size, self.image_size, 3), np.float32))
+        if self.fast_head is not None:
+            self.fast_head.warm_up(self.sequence_length)
+            return self
         inputs = {name: np.zeros((1,) + tuple(self.sequence_length if size is None else int(size) for size in shape),
                                  np.float32)
                   for name, shape in head_input_shapes(self.head).items()}
@@ -298,8 +356,11 @@ class StreamRecognizer:
         self.pose_times_ms: list[float] = []
         self.cnn_times_ms: list[float] = []
         self.head_times_ms: list[float] = []
+        self.step_times_ms: list[float] = []
         self.cnn_batch_sizes: list[int] = []
         self.events: list[GestureEvent] = []
+        self._open = None  # the candidate segment's carried state (incremental path)
+        self._closed = {}  # (start, end) -> (probabilities, ms) of segments closed inside _frame
 
     # ------------------------------------------------------------------ per frame
     def push(self, rgb: np.ndarray, keypoints: dict | None = None) -> tuple[list[FrameResult], list[GestureEvent]]:
@@ -425,6 +486,10 @@ class StreamRecognizer:
         self._buffer.append({"frame": index, "xy": xy[0], "present": joints_present[0], "neck": float(neck[0]),
                              "embedding": embeddings, "static": static, "crops_present": np.asarray(present)})
         closed = self.spotter.push(energy)
+        if self.fast_head is not None:
+            for segment in closed:  # classified now: finish() may process several frames before reporting
+                self._closed[(segment.start, segment.end)] = self._close_state(segment)
+            self._advance()
         result = FrameResult(
             frame=index,
             left=static_entry(static[0], present[0], self.static_class_names),
@@ -439,7 +504,88 @@ class StreamRecognizer:
         )
         return result, closed
 
+    # ------------------------------------------------------------------ incremental state
+    def _advance(self) -> None:
+        """Step the candidate segment's state through every frame whose ``x_dyn`` row is known."""
+        spotter, fast = self.spotter, self.fast_head
+        if not spotter.in_gesture:
+            self._open = None
+            return
+        start = int(spotter.start)
+        if self._open is None or self._open["start"] != start:
+            self._open = {"start": start, "stepped": start - 1, "states": {start - 1: fast.initial_state()}}
+        opened = self._open
+        last = min(self._filtered - 1 - _FEATURE_REACH, start + self.sequence_length - 1)
+        if last <= opened["stepped"]:
+            return
+        step_started = time.perf_counter()
+        for frame in range(opened["stepped"] + 1, last + 1):
+            self._step_frames(opened, frame, frame, frame + _FEATURE_REACH)
+        self.step_times_ms.append(1000.0 * (time.perf_counter() - step_started))
+        keep = opened["stepped"] - int(self.spotting.stop_frames) - _FEATURE_REACH - 1
+        for frame in [frame for frame in opened["states"] if frame < keep]:
+            del opened["states"][frame]
+
+    def _step_frames(self, opened: dict, first: int, last: int, end: int) -> None:
+        """Advance ``opened`` through frames ``first … last`` with ``x_dyn`` rows computed over ``start … end``."""
+        start = opened["start"]
+        low, high = max(start, first - _FEATURE_REACH), min(end, last + _FEATURE_REACH)
+        pose, embeddings = self._frame_features(low, high)
+        state = opened["states"][first - 1]
+        for frame in range(first, last + 1):
+            row = frame - low
+            state = self.fast_head.step(state, embeddings[row, 0], embeddings[row, 1], pose[row])
+            opened["states"][frame] = state
+        opened["stepped"] = last
+
+    def _close_state(self, segment: Segment):
+        """``(probabilities, ms)`` of a closing segment from its carried state, or None (not carried)."""
+        opened = self._open
+        if self.fast_head is None or opened is None or opened["start"] != segment.start:
+            return None
+        started = time.perf_counter()
+        last = min(segment.end, segment.start + self.sequence_length - 1)
+        known = min(opened["stepped"], segment.end - _FEATURE_REACH, last)
+        if known not in opened["states"]:
+            return None
+        if last > known:  # the rows that read past the segment's end, recomputed with its edge replicated
+            self._step_frames(opened, known + 1, last, segment.end)
+        probabilities = self.fast_head.classify(opened["states"][last])[0]
+        return probabilities, 1000.0 * (time.perf_counter() - started)
+
     # ------------------------------------------------------------------ segments
+    def _frame_features(self, first: int, last: int) -> tuple[np.ndarray, np.ndarray]:
+        """``x_dyn`` ``(n, 129)`` over buffered frames ``first … last`` alone, and their embeddings ``(n, 2, E)``."""
+        oldest = self._buffer[0]["frame"] if self._buffer else None
+        entries = [] if oldest is None else list(itertools.islice(self._buffer, max(first - oldest, 0), last - oldest + 1))
+        if first > last or len(entries) != last - first + 1 or entries[0]["frame"] != first:
+            raise ValueError(
+                f"segment {first}-{last} is not (entirely) in the ring buffer of {self.buffer_frames} "
+                f"frames (oldest frame {oldest}, newest {self._filtered - 1}). Received: {Segment(first, last)}"
+            )
+        xy = np.stack([entry["xy"] for entry in entries])
+        present = np.stack([entry["present"] for entry in entries])
+        neck = np.asarray([entry["neck"] for entry in entries], np.float32)
+        pose = np.asarray(dynamic_features(xy, present, neck, self.fps, layout=self.layout), np.float32)
+        return pose, np.stack([entry["embedding"] for entry in entries])
+
+    def segment_frames(self, segment: Segment) -> dict[str, np.ndarray]:
+        """The unpadded head inputs the incremental path classifies for ``segment``.
+
+        ``x_dyn`` over the segment's frames alone, then its first ``min(length, T)`` frames
+        (see the class docstring).
+
+        Returns:
+            ``{"left_embedding" (1, n, E), "right_embedding" (1, n, E), "pose" (1, n, 129)}``
+            float32, ``n = min(segment.length, T)``.
+        """
+        if segment.length < 1:
+            raise ValueError(f"segment_frames: a segment needs start <= end. Received: {segment}")
+        pose, embeddings = self._frame_features(segment.start, segment.end)
+        count = min(segment.length, self.sequence_length)
+        return {"left_embedding": embeddings[None, :count, 0], "right_embedding": embeddings[None, :count, 1],
+                "pose": pose[None, :count]}
+
     def segment_inputs(self, segment: Segment) -> dict[str, np.ndarray]:
         """The head's inputs for a segment of buffered frames (what :meth:`push` classifies).
 
@@ -452,18 +598,7 @@ class StreamRecognizer:
         """
         if segment.length < 1:
             raise ValueError(f"segment_inputs: a segment needs start <= end. Received: {segment}")
-        entries = [entry for entry in self._buffer if segment.start <= entry["frame"] <= segment.end]
-        if len(entries) != segment.length:
-            oldest = self._buffer[0]["frame"] if self._buffer else None
-            raise ValueError(
-                f"segment {segment.start}-{segment.end} is not (entirely) in the ring buffer of {self.buffer_frames} "
-                f"frames (oldest frame {oldest}, newest {self._filtered - 1}). Received: {segment}"
-            )
-        xy = np.stack([entry["xy"] for entry in entries])
-        present = np.stack([entry["present"] for entry in entries])
-        neck = np.asarray([entry["neck"] for entry in entries], np.float32)
-        pose = np.asarray(dynamic_features(xy, present, neck, self.fps, layout=self.layout), np.float32)
-        embeddings = np.stack([entry["embedding"] for entry in entries])
+        pose, embeddings = self._frame_features(segment.start, segment.end)
         return {
             "left_embedding": pad_or_trim(embeddings[:, 0], self.sequence_length)[None],
             "right_embedding": pad_or_trim(embeddings[:, 1], self.sequence_length)[None],
@@ -471,10 +606,15 @@ class StreamRecognizer:
         }
 
     def _classify(self, segment: Segment, started: float) -> GestureEvent:
-        head_started = time.perf_counter()
-        probabilities = np.asarray(self.head.predict_on_batch(self.segment_inputs(segment)))[0]
+        carried = self._closed.pop((segment.start, segment.end), None) or self._close_state(segment)
+        if carried is None:  # no carried state: the window re-run through the Keras head
+            head_started = time.perf_counter()
+            probabilities = np.asarray(self.head.predict_on_batch(self.segment_inputs(segment)))[0]
+            head_ms = 1000.0 * (time.perf_counter() - head_started)
+        else:
+            probabilities, head_ms = carried
         finished = time.perf_counter()
-        self.head_times_ms.append(1000.0 * (finished - head_started))
+        self.head_times_ms.append(head_ms)
         ranked = top_k_entries(probabilities, self.class_names, self.top_k)
         reported_at = self._pushed - 1
         delay_frames = reported_at - segment.end
@@ -505,6 +645,7 @@ class StreamRecognizer:
             "pose_ms": _stats(self.pose_times_ms),
             "cnn_ms": _stats(self.cnn_times_ms),
             "head_ms": _stats(self.head_times_ms),
+            "step_ms": _stats(self.step_times_ms),
             "report_delay_frames": _stats([event.delay_frames for event in self.events]),
             "report_delay_ms": _stats([event.delay_ms for event in self.events]),
             "wall_delay_ms": _stats([event.wall_delay_ms for event in self.events]),
@@ -525,6 +666,7 @@ class StreamRecognizer:
             line("per frame (total)", "frame_ms"),
             line("  pose backend", "pose_ms"),
             line("  static detector (x2)", "cnn_ms"),
+            line("  recurrent step", "step_ms"),
             line("head per gesture", "head_ms"),
             line("end-of-gesture->report", "report_delay_ms"),
             line("  in frames", "report_delay_frames", "fr"),

@@ -183,7 +183,8 @@ def test_results_and_provenance(evaluated):
                                     "detector": "/runs/static.keras", "source_features": "/data/features.h5"}
     assert report["model"].endswith("head.keras")
     methods = [timing["method"] for timing in report["timings"]]
-    assert methods == ["head (precomputed embeddings, batch 1, predict)", "head (precomputed embeddings, batch 1, predict_on_batch)"]
+    assert methods == ["head (precomputed embeddings, batch 1, predict)", "head (precomputed embeddings, batch 1, predict_on_batch)",
+                       "head (precomputed embeddings, batch 1, fast)"]
     assert all(t["repeats"] == 3 and t["warmup"] == 1 and t["device"] == report["device"] for t in report["timings"])
     assert all(f"{t['median_ms']:.2f}" in text for t in report["timings"])
     assert report["device"] in text

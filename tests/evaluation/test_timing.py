@@ -1,5 +1,6 @@
 """Per-video timing: call pattern (warm-up, batch 1, cycling), statistics, device labels."""
 
+import logging
 import time
 
 import keras
@@ -68,6 +69,24 @@ def test_head_timing_on_a_keras_model():
     result = timing.time_head_per_video(model, {"pose": np.zeros((2, 4, 8), np.float32)}, repeats=3, warmup=1, mode="predict_on_batch")
     assert result.repeats == 3 and result.median_ms > 0
     assert result.device == timing.device_description()
+
+
+def test_head_timing_fast_runs_the_fast_head_and_falls_back_loudly_only_in_debug(caplog):
+    from stadnet_keras.models import build_stadnet_head
+
+    head = build_stadnet_head(3, sequence_length=4, embedding_dim=5, pose_units=4, fusion_units=4, rnn_units=(4,),
+                              dynamic_units=4)
+    rng = np.random.default_rng(0)
+    inputs = {"left_embedding": rng.normal(size=(2, 4, 5)), "right_embedding": rng.normal(size=(2, 4, 5)),
+              "pose": rng.normal(size=(2, 4, 129))}
+    result = timing.time_head_per_video(head, inputs, repeats=3, warmup=1, mode="fast", device="d")
+    assert result.method == "head (precomputed embeddings, batch 1, fast)" and result.repeats == 3
+    model = RecordingModel()  # not a head FastHead reads: timed through predict_on_batch, said in the method
+    with caplog.at_level(logging.DEBUG, logger="stadnet_keras"):
+        result = timing.time_head_per_video(model, {"pose": np.zeros((2, 1))}, repeats=2, warmup=1, mode="fast")
+    assert [kind for kind, _ in model.calls] == ["predict_on_batch"] * 3
+    assert result.method.endswith("(precomputed embeddings, batch 1, fast unavailable: predict_on_batch)")
+    assert "FastHead" in caplog.text
 
 
 def test_end_to_end_timing():

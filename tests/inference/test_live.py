@@ -7,7 +7,13 @@ layers, depth MLPs with zero kernels: 1.4 m everywhere) is built once for the mo
 - the streaming skeleton filter gives what the offline ``filter_pose`` gives;
 - the static detector sees one batch of two crops per frame, nothing more;
 - the spotter finds the true gestures (precision / recall floor, see
-  ``SPOTTING_FLOOR``); spotting does not depend on the (untrained) classifier.
+  ``SPOTTING_FLOOR``); spotting does not depend on the (untrained) classifier;
+- each gesture is classified from the carried recurrent state (issue 15), never by the
+  Keras head, and equals the head run on the segment's frames.
+
+The incremental-state equality for LSTM and GRU, with and without mask, runs on short
+streams with a cheap detector stand-in (``HashDetector``) and 2-layer heads built in the
+test, so it costs no CNN.
 
 The depth of that run is a pinhole stand-in (``PinholeDepth``: shoulder width 0.4 m seen
 with the reference camera's focal length), so the energy has its physical scale without
@@ -66,6 +72,40 @@ class CountingDetector:
         return self.detector.predict_on_batch(images)
 
 
+class RecordingRecognizer(StreamRecognizer):
+    """Records, when a segment closes on the incremental path, the unpadded and padded inputs and the answer."""
+
+    def reset(self):
+        super().reset()
+        self.closed_inputs = []
+
+    def _close_state(self, segment):
+        carried = super()._close_state(segment)
+        if carried is not None:
+            self.closed_inputs.append({"segment": segment, "frames": self.segment_frames(segment),
+                                       "padded": self.segment_inputs(segment), "probabilities": carried[0]})
+        return carried
+
+
+class HashDetector:
+    """A static-detector stand-in without a CNN: embeddings are a fixed random projection of 4x4 block means."""
+
+    def __init__(self, size=SIZE, embedding_dim=6, num_static=3, seed=0):
+        self.input_shape = (None, size, size, 3)
+        rng = np.random.default_rng(seed)
+        self.projection = rng.normal(size=(4 * 4 * 3, embedding_dim)).astype(np.float32)
+        self.static = rng.normal(size=(embedding_dim, num_static)).astype(np.float32)
+
+    def predict_on_batch(self, images):
+        images = np.asarray(images, np.float32)
+        cut = images.shape[1] // 4 * 4
+        blocks = images[:, :cut, :cut].reshape(len(images), 4, cut // 4, 4, cut // 4, 3).mean(axis=(2, 4))
+        embedding = np.tanh(blocks.reshape(len(images), -1) @ self.projection * 4.0)
+        logits = embedding @ self.static
+        static = np.exp(logits) / np.exp(logits).sum(axis=1, keepdims=True)
+        return {"embedding": embedding.astype(np.float32), "static_gesture": static.astype(np.float32)}
+
+
 class RecordingHead:
     """Wraps the head and records its inputs."""
 
@@ -86,11 +126,29 @@ def tiny_run(tmp_path_factory):
 
 
 def _recognizer(tiny_run, depth, spotting=None, fps=10.0, height=240):
+    """An incremental recognizer whose Keras head records every call it gets (none are expected)."""
     from stadnet_keras.models.static_detector import static_class_names
 
-    return StreamRecognizer(RecordingHead(tiny_run["head"]), CountingDetector(tiny_run["detector"]), CLASS_NAMES,
-                            static_class_names(tiny_run["detector"]), depth, fps=fps, frame_height=height,
-                            spotting=spotting)
+    recognizer = RecordingRecognizer(tiny_run["head"], CountingDetector(tiny_run["detector"]), CLASS_NAMES,
+                                     static_class_names(tiny_run["detector"]), depth, fps=fps, frame_height=height,
+                                     spotting=spotting)
+    assert recognizer.incremental
+    recognizer.head = RecordingHead(tiny_run["head"])  # the fast head already holds the weights
+    return recognizer
+
+
+def _variable_length(head):
+    """The same head for any number of frames (``sequence_length=None``), same weights."""
+    from stadnet_keras.models.stadnet import StaDNetHead
+
+    variable = StaDNetHead.from_config({**head.get_config(), "sequence_length": None})
+    variable.set_weights(head.get_weights())
+    return variable
+
+
+def _keras_probabilities(head, inputs):
+    """The Keras head's answer, called eagerly (no tracing per sequence length)."""
+    return np.asarray(head(inputs, training=False))[0]
 
 
 @pytest.fixture(scope="module")
@@ -138,11 +196,23 @@ def test_static_detector_runs_once_per_frame_on_two_crops(streamed):
     frames = len(streamed["stream"])
     assert len(detector.batches) == frames and set(detector.batches) == {2}
     assert streamed["recognizer"].cnn_batch_sizes == detector.batches
-    # the head runs once per gesture, on T frames of cached embeddings
-    head = streamed["recognizer"].head
-    assert len(head.calls) == len(streamed["events"]) >= 1
-    for call in head.calls:
-        assert call["left_embedding"].shape == (1, 40, EMBEDDING_DIM) and call["pose"].shape == (1, 40, 129)
+    # each gesture comes from the carried recurrent state: the Keras head is never re-run on a window
+    recognizer = streamed["recognizer"]
+    assert recognizer.head.calls == [] and len(recognizer.closed_inputs) == len(streamed["events"]) >= 1
+    summary = recognizer.latency_summary()
+    assert summary["step_ms"]["count"] > 0 and summary["head_ms"]["count"] == len(streamed["events"])
+
+
+def test_stream_classification_equals_the_head_on_the_segments_frames(tiny_run, streamed):
+    """Issue 15: the carried state's answer == the (variable-length) Keras head on the segment's own frames."""
+    variable = _variable_length(tiny_run["head"])
+    for closed, event in zip(streamed["recognizer"].closed_inputs, streamed["events"]):
+        segment = closed["segment"]
+        assert (segment.start, segment.end) == (event.start, event.end)
+        assert closed["frames"]["pose"].shape == (1, min(segment.length, 40), 129)
+        expected = _keras_probabilities(variable, closed["frames"])
+        np.testing.assert_allclose(closed["probabilities"], expected, atol=1e-5)
+        assert event.index == int(np.argmax(expected)) and event.score == pytest.approx(float(expected.max()), abs=1e-5)
 
 
 def test_static_gestures_are_reported_per_frame_for_each_present_hand(streamed):
@@ -218,8 +288,9 @@ def test_segment_input_equals_the_offline_pipeline_on_the_clip_alone(tiny_run):
     for key in ("left_embedding", "right_embedding"):
         np.testing.assert_allclose(actual[key], expected[key], rtol=1e-3, atol=1e-4, err_msg=key)
     assert np.abs(expected["left_embedding"]).sum() > 0 and np.abs(expected["right_embedding"]).sum() > 0
-    # and the event is the head's answer on exactly these inputs
-    probabilities = np.asarray(tiny_run["head"].predict_on_batch(expected))[0]
+    # and the event is the head's answer on these frames, unpadded (the incremental path classifies them)
+    unpadded = {"pose": features.x_dyn[None], "left_embedding": left[None], "right_embedding": right[None]}
+    probabilities = _keras_probabilities(_variable_length(tiny_run["head"]), unpadded)
     assert events[0].index == int(np.argmax(probabilities))
     assert events[0].score == pytest.approx(float(probabilities.max()), rel=1e-3)
 
@@ -249,7 +320,8 @@ def test_warm_up_traces_the_head_so_the_first_gesture_costs_what_the_next_cost(t
     def first_over_next(warm: bool):
         head = keras.saving.load_model(tiny_run["run"] / "head.keras")  # a fresh model: nothing traced yet
         detector = ShapeOnlyDetector()
-        recognizer = StreamRecognizer(head, detector, CLASS_NAMES, names, PinholeDepth(), fps=10.0, frame_height=240)
+        recognizer = StreamRecognizer(head, detector, CLASS_NAMES, names, PinholeDepth(), fps=10.0, frame_height=240,
+                                      incremental=False)  # the window re-run path: warm_up traces the Keras head
         if warm:
             recognizer.warm_up()
             assert detector.batches == [(2, SIZE, SIZE, 3)]
@@ -281,15 +353,56 @@ def test_mid_stream_segment_pose_is_dynamic_features_of_the_segment_alone(stream
     reference = filter_pose(stream.sequence).to_reference_frame(1080)
     neck = PinholeDepth().predict(reference.body)["neck"]
     xy, present = upper_body(reference.body)
-    head_calls = recognizer.head.calls
     checked = 0
-    for event, call in zip(streamed["events"], head_calls):
+    for event, closed in zip(streamed["events"], recognizer.closed_inputs):
         window = slice(event.start, event.end + 1)
         expected = dynamic_features(xy[window], present[window], neck[window], stream.fps)
-        np.testing.assert_allclose(call["pose"][0], pad_or_trim(expected, 40), rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(closed["padded"]["pose"][0], pad_or_trim(expected, 40), rtol=1e-4, atol=1e-3)
+        np.testing.assert_allclose(closed["frames"]["pose"][0], expected[:40], rtol=1e-4, atol=1e-3)
         # not the stream's features cut at the segment: velocities restart at the segment's edges
         checked += 1
     assert checked == len(streamed["events"]) >= 1
+
+
+@pytest.fixture(scope="module")
+def short_stream():
+    """3 gestures whose spotted segments are 19, 27 and 35 frames long (either side of T = 24), and noise frames
+    (rendering is not needed: the hash detector gives non-zero embeddings of any non-zero crop)."""
+    stream = make_synthetic_stream(clips=3, seed=6, rest_frames=(20, 24), min_frames=10, max_frames=30, render=False)
+    frames = np.random.default_rng(0).integers(1, 255, size=(len(stream), 240, 320, 3), dtype=np.uint8)
+    return stream, frames
+
+
+@pytest.mark.parametrize("cell, use_mask", [("lstm", False), ("lstm", True), ("gru", False), ("gru", True)])
+def test_incremental_state_equals_the_head_on_each_segment(short_stream, cell, use_mask):
+    """Issue 15, LSTM and GRU, with and without mask: per-frame steps + classify at the close == the head on the
+    segment's frames; segments longer than T are classified on their first T frames; with a mask, a segment of at
+    most T frames also gives what the padded offline input gives."""
+    from stadnet_keras.models.stadnet import build_stadnet_head
+
+    steps = 24
+    keras.utils.set_random_seed(3)
+    head = build_stadnet_head(len(CLASS_NAMES), sequence_length=steps, embedding_dim=6, pose_units=5, fusion_units=7,
+                              rnn_units=(6, 5), cell=cell, dynamic_units=4, use_mask=use_mask)
+    stream, frames = short_stream
+    recognizer = RecordingRecognizer(head, HashDetector(), CLASS_NAMES, ("a", "b", "c"), PinholeDepth(), fps=10.0,
+                                     frame_height=240, keep_images=False)
+    assert recognizer.incremental
+    events = [event for rgb, person in zip(frames, stream.keypoints()) for event in recognizer.push(rgb, person)[1]]
+    events += recognizer.finish()[1]
+    closed = recognizer.closed_inputs
+    assert len(closed) == len(events) >= 2
+    assert any(item["segment"].length > steps for item in closed) and any(item["segment"].length <= steps for item in closed)
+    variable = _variable_length(head)
+    for item, event in zip(closed, events):
+        expected = _keras_probabilities(variable, item["frames"])
+        np.testing.assert_allclose(item["probabilities"], expected, atol=1e-5)
+        assert event.index == int(np.argmax(expected))
+        if use_mask and item["segment"].length <= steps:
+            padded = _keras_probabilities(variable, item["padded"])  # the T-frame padded input, same weights
+            np.testing.assert_allclose(item["probabilities"], padded, atol=1e-5)
+    answers = np.stack([item["probabilities"] for item in closed])
+    assert np.abs(answers - answers[0]).max() > 1e-4  # the segments are told apart: the check can fail
 
 
 # --------------------------------------------------------------------------- helpers
