@@ -151,9 +151,10 @@ class Recognizer:
         )
 
     # ------------------------------------------------------------------ pose + features
-    def pose(self, video, pose_dir=None, pose_format: str = "auto") -> PoseSequence:
+    def pose(self, video, pose_dir=None, pose_format: str = "auto", backend=None) -> PoseSequence:
         """The person's keypoints: from ``pose_dir`` (any :data:`stadnet_keras.pose.formats.POSE_FORMATS`,
-        ``pose_format`` or detected), else from the backend."""
+        ``pose_format`` or detected), else from the backend (``backend``: an open one to reuse, e.g. across
+        the videos of a batch; else one is opened for this video)."""
         from stadnet_keras.video import video_info
 
         info = video_info(video)
@@ -162,14 +163,16 @@ class Recognizer:
 
             return read_pose(pose_dir, format=pose_format, fps=info.fps, width=info.width, height=info.height,
                              choose=self.person or "center")
+        if backend is not None:
+            return backend.extract_video(video)  # resets its tracking first
         from stadnet_keras.pose.backends import get_backend
 
         with get_backend(self.backend_name, person=self.person) as backend:
             return backend.extract_video(video)
 
-    def features(self, video, pose_dir=None, pose_format: str = "auto"):
-        """:class:`stadnet_keras.clip.VideoFeatures` of a clip, at the model's crop size."""
-        sequence = self.pose(video, pose_dir, pose_format)
+    def features(self, video, pose_dir=None, pose_format: str = "auto", backend=None):
+        """:class:`stadnet_keras.clip.VideoFeatures` of a clip, at the model's crop size (``backend`` as in :meth:`pose`)."""
+        sequence = self.pose(video, pose_dir, pose_format, backend=backend)
         if len(sequence) == 0:
             raise ValueError(f"{video}: no frames with pose. Received: an empty pose sequence")
         return video_features(video, sequence, self.depth_estimators, size=self.image_size,
@@ -178,6 +181,11 @@ class Recognizer:
     # ------------------------------------------------------------------ prediction
     def predict_arrays(self, left, right, pose) -> dict[str, np.ndarray]:
         """Run the full model on one clip's unpadded arrays.
+
+        At batch 1 the model runs as :class:`~stadnet_keras.models.fast_head.FastStaDNet`
+        (the detector on the present crops, then the head's hoisted recurrent maths, issue
+        15), equal to the Keras model within float tolerance; a model it does not support
+        falls back to ``model.predict_on_batch`` (logged at debug level).
 
         Args:
             left: ``(n, S, S, 3)`` uint8 (or ``[0, 1]`` float) left-hand crops.
@@ -188,6 +196,24 @@ class Recognizer:
             ``{"dynamic": (num_classes,), "static_left": (n, n_static), "static_right":
             (n, n_static)}``; static rows of frames outside the ``T``-frame window come
             from the static detector alone (zeros if it was not given).
+        """
+        left, right = np.asarray(left), np.asarray(right)
+        if not hasattr(self, "_fast_model"):  # built once, on first use
+            from stadnet_keras.models.fast_head import FastStaDNet
+
+            self._fast_model = FastStaDNet.from_model(self.model)
+        outputs = (self._fast_model or self.model).predict_on_batch(self.clip_inputs(left, right, pose))
+        return self.clip_outputs(outputs, 0, left, right)
+
+    def clip_inputs(self, left, right, pose) -> dict[str, np.ndarray]:
+        """One clip's model inputs, checked, scaled to ``[0, 1]`` and padded / trimmed to ``T``.
+
+        Args:
+            left, right, pose: as in :meth:`predict_arrays`.
+
+        Returns:
+            ``{"left_hand": (1, T, S, S, 3), "right_hand": (1, T, S, S, 3), "pose": (1, T, 129)}``
+            float32; clips' inputs concatenated on axis 0 make one batch.
         """
         left, right, pose = np.asarray(left), np.asarray(right), np.asarray(pose, np.float32)
         count = pose.shape[0]
@@ -201,25 +227,32 @@ class Recognizer:
                 f"predict_arrays: crops must be ({self.image_size}, {self.image_size}, 3). Received: {left.shape[1:]}, {right.shape[1:]}"
             )
         scale = 255.0 if left.dtype == np.uint8 else 1.0
-        inputs = {
+        return {
             "left_hand": pad_or_trim(left.astype(np.float32) / scale, self.sequence_length)[None],
             "right_hand": pad_or_trim(right.astype(np.float32) / scale, self.sequence_length)[None],
             "pose": pad_or_trim(pose, self.sequence_length)[None],
         }
-        outputs = self.model.predict_on_batch(inputs)
+
+    def clip_outputs(self, outputs, row: int, left, right, detector=None) -> dict[str, np.ndarray]:
+        """Row ``row`` of the full model's batch ``outputs`` as one clip's result of :meth:`predict_arrays`
+        (``left`` / ``right``: that clip's unpadded crops, for the frames outside the window, which go through
+        ``detector``, by default :attr:`static_detector`)."""
+        left, right = np.asarray(left), np.asarray(right)
+        detector = self.static_detector if detector is None else detector
+        count, scale = left.shape[0], 255.0 if left.dtype == np.uint8 else 1.0
         source, destination, kept = sequence_window(count, self.sequence_length)
         num_static = len(self.static_class_names)
         static = {side: np.zeros((count, num_static), np.float32) for side in SIDES}
         for side, crops in (("left", left), ("right", right)):
-            window = np.asarray(outputs[f"static_{side}"])[0, destination : destination + kept]
+            window = np.asarray(outputs[f"static_{side}"])[row, destination : destination + kept]
             static[side][source : source + kept] = window
             outside = np.setdiff1d(np.arange(count), np.arange(source, source + kept))
-            if outside.size and self.static_detector is not None:
+            if outside.size and detector is not None:
                 images = crops[outside].astype(np.float32) / scale
-                predicted = np.asarray(self.static_detector.predict_on_batch(images)["static_gesture"])
+                predicted = np.asarray(detector.predict_on_batch(images)["static_gesture"])
                 present = images.reshape(len(outside), -1).any(axis=1)
                 static[side][outside] = predicted * present[:, None]
-        return {"dynamic": np.asarray(outputs["dynamic_gesture"])[0], "static_left": static["left"], "static_right": static["right"]}
+        return {"dynamic": np.asarray(outputs["dynamic_gesture"])[row], "static_left": static["left"], "static_right": static["right"]}
 
     def predict_video(self, video, pose_dir=None, top_k: int = 5, render=None, pose_format: str = "auto",
                       true_label: str | None = None) -> dict:
@@ -245,6 +278,15 @@ class Recognizer:
         prepared = time.perf_counter()
         outputs = self.predict_arrays(features.left, features.right, features.x_dyn)
         finished = time.perf_counter()
+        timing_ms = {"features": 1000.0 * (prepared - started), "model": 1000.0 * (finished - prepared),
+                     "total": 1000.0 * (finished - started)}
+        result = self.video_result(video, features, outputs, top_k, timing_ms, true_label)
+        if render is not None:
+            result["render"] = str(self.render(video, features, result, render))
+        return result
+
+    def video_result(self, video, features, outputs, top_k: int, timing_ms: dict, true_label: str | None = None) -> dict:
+        """The JSON of :meth:`predict_video` (without ``render``) from a clip's features and :meth:`predict_arrays` outputs."""
         present = features.hand_present.astype(bool)
         static = [
             {
@@ -260,17 +302,11 @@ class Recognizer:
             "fps": float(features.sequence.fps),
             "dynamic": top_k_entries(outputs["dynamic"], self.class_names, top_k),
             "static": static,
-            "timing_ms": {
-                "features": 1000.0 * (prepared - started),
-                "model": 1000.0 * (finished - prepared),
-                "total": 1000.0 * (finished - started),
-            },
+            "timing_ms": dict(timing_ms),
         }
         if true_label is not None:
             result["true_label"] = str(true_label)
             result["correct"] = result["dynamic"][0]["label"] == str(true_label)
-        if render is not None:
-            result["render"] = str(self.render(video, features, result, render))
         return result
 
     def render(self, video, features, result: dict, path) -> Path:
