@@ -1002,8 +1002,28 @@ def run_suite(only=None, quick: bool = False, out=None, json_path=None, resume: 
         bar.close()
     suite["finished"] = _now()
     atomic_write_text(json_path, json.dumps(jsonable(suite), indent=1) + "\n")
-    atomic_write_text(out, render_markdown(suite))
+    atomic_write_text(out, render_markdown(suite) + kept_sections(out))
     return suite
+
+
+#: The line in ``results.md`` after which the sections of benchmarks run by hand (each
+#: with its own command and load averages) follow; ``run_suite`` keeps them.
+KEPT_MARKER = "<!-- sections below come from benchmarks run on their own (each gives its command); make bench keeps them -->"
+
+
+def kept_sections(path) -> str:
+    """The marker line and what follows it in the existing ``path`` ("" when absent).
+
+    Example:
+        >>> kept_sections("/nonexistent.md")
+        ''
+    """
+    path = Path(path)
+    if not path.is_file():
+        return ""
+    text = path.read_text(encoding="utf-8")
+    start = text.find(KEPT_MARKER)
+    return "" if start < 0 else "\n" + text[start:]
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:

@@ -177,6 +177,24 @@ def test_resume_reuses_measured_benchmarks(runner, tmp_path):
     assert "reused from an earlier run" in out.read_text(encoding="utf-8")
 
 
+def test_a_suite_run_keeps_the_sections_of_benchmarks_run_on_their_own(runner, tmp_path):
+    module = _write_module(tmp_path, "bench_once", """
+        def run(repeats=1):
+            return {"repeats": repeats, "time_ms": 1.0}
+    """)
+    definition = (runner.Benchmark("once", str(module), "Once", "", quick={"repeats": 1}),)
+    out = tmp_path / "results.md"
+    hand = "## prepare: workers (measured by hand)\n\n| a | b |\n|---|---|\n| 1 | 2 |\n"
+    out.write_text("# old generated part, replaced\n\n" + runner.KEPT_MARKER + "\n\n" + hand, encoding="utf-8")
+    runner.run_suite(quick=True, out=out, benchmarks=definition, progress=False, probe_gpu=False)
+    text = out.read_text(encoding="utf-8")
+    assert "old generated part" not in text and "## once" in text.lower()
+    assert text.count(runner.KEPT_MARKER) == 1 and text.endswith(hand)
+    runner.run_suite(quick=True, out=out, benchmarks=definition, progress=False, probe_gpu=False)
+    assert out.read_text(encoding="utf-8").endswith(hand)  # kept again, not doubled
+    assert out.read_text(encoding="utf-8").count(runner.KEPT_MARKER) == 1
+
+
 def test_benchmarks_needing_a_trained_run_get_it_or_are_skipped(runner, tmp_path, monkeypatch):
     module = _write_module(tmp_path, "bench_needs_run", """
         def run(run_dir, clips=3):

@@ -65,8 +65,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="batches over which BatchNorm statistics are re-estimated after training (0: off; "
                              "default: static_detector.bn_recalibration_batches, 50)")
     parser.add_argument("--frame-stride", type=int, default=None, metavar="K",
-                        help="features file: train on the crops of every K-th frame (neighbouring frames are near "
-                             "copies; the reported validation keeps all; default: static_detector.frame_stride, 1)")
+                        help="features file: train and validate on the crops of every K-th frame (neighbouring "
+                             "frames are near copies; default: static_detector.frame_stride, 1)")
     add_progress_option(parser)
     parser.add_argument("--run-eagerly", action="store_true",
                         help="no graph tracing (quicker for a few tiny steps, slower for real training; "

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -206,6 +207,7 @@ class FeaturesSource:
         self.splits = splits
         self.description = str(self.path)
         self._handle = None
+        self._opening = threading.Lock()  # the batches are read by several threads
 
     def __len__(self):
         return len(self.labels)
@@ -218,9 +220,12 @@ class FeaturesSource:
         """Returns ``(image (S, S, 3) uint8 RGB, background mask (S, S) bool)``."""
         import h5py
 
-        if self._handle is None:
-            self._handle = h5py.File(self.path, "r")
-        dataset = self._handle["left" if self.side[index] == 0 else "right"]
+        with self._opening:
+            if self._handle is None:
+                self._handle = h5py.File(self.path, "r")
+        from stadnet_keras.data.crops_codec import crop_dataset
+
+        dataset = crop_dataset(self._handle, "left" if self.side[index] == 0 else "right")  # JPEG / PNG decoded
         image = _resize(np.asarray(dataset[self.sample[index], self.frame[index]]), size)
         return image, background_mask(image)
 
@@ -349,30 +354,46 @@ def _dataset_class():
     class StaticCropDataset(keras.utils.PyDataset):
         """Batches ``(images float32 in [0, 1], labels int32)`` read lazily from a source."""
 
-        def __init__(self, source, indices, batch_size, size, augmentation=None, shuffle=False, seed=0):
-            super().__init__()
+        def __init__(self, source, indices, batch_size, size, augmentation=None, shuffle=False, seed=0, workers=2,
+                     full_batches=None):
+            # batches are read and augmented by `workers` threads ahead of the training step (the decoding
+            # and augmentation release the GIL); each batch draws from its own generator, seeded by
+            # (seed, epoch, batch), so the result does not depend on which thread made it.
+            # full_batches: "drop" leaves out the last partial batch (training: shuffled anew each epoch),
+            # "pad" fills it with zero images (prediction: slice the outputs); either way every call has
+            # the same shape and Keras traces its step function once (a second trace of Inception V3
+            # costs more than the step itself)
+            super().__init__(workers=int(workers), use_multiprocessing=False)
             self.source, self.indices = source, np.asarray(indices, "int64")
             self.batch_size, self.size = int(batch_size), int(size)
-            self.augmentation, self.shuffle = augmentation, shuffle
-            self.rng = np.random.default_rng(seed)
-            self.order = self.rng.permutation(self.indices) if shuffle else self.indices
+            self.full_batches = full_batches if len(self.indices) >= self.batch_size or full_batches == "pad" else None
+            self.augmentation, self.shuffle, self.seed = augmentation, shuffle, int(seed)
+            self.epoch = 0
+            self.order = np.random.default_rng([self.seed, 0]).permutation(self.indices) if shuffle else self.indices
 
         def __len__(self):
+            if self.full_batches == "drop":
+                return len(self.indices) // self.batch_size
             return math.ceil(len(self.indices) / self.batch_size)
 
         def __getitem__(self, batch_index):
             chosen = self.order[batch_index * self.batch_size : (batch_index + 1) * self.batch_size]
-            images = np.zeros((len(chosen), self.size, self.size, 3), "float32")
+            rng = np.random.default_rng([self.seed, self.epoch, int(batch_index)])
+            rows = self.batch_size if self.full_batches == "pad" else len(chosen)
+            images = np.zeros((rows, self.size, self.size, 3), "float32")
+            labels = np.zeros(rows, "int32")
+            labels[: len(chosen)] = self.source.labels[chosen]
             for slot, index in enumerate(chosen):
                 image, mask = self.source.load(int(index), self.size)
                 if self.augmentation is not None:
-                    image = self.augmentation(image, mask, self.rng)
+                    image = self.augmentation(image, mask, rng)
                 images[slot] = image.astype("float32") / 255.0
-            return images, self.source.labels[chosen].astype("int32")
+            return images, labels
 
         def on_epoch_end(self):
+            self.epoch += 1
             if self.shuffle:
-                self.order = self.rng.permutation(self.indices)
+                self.order = np.random.default_rng([self.seed, self.epoch]).permutation(self.indices)
 
     return StaticCropDataset
 
@@ -560,14 +581,18 @@ def train_static_detector(
                          background_probability=background_probability, flip=flip)
             if augment else None
         )
-        train_data = dataset_class(source, train_indices, batch_size, detector.input_size, augmentation, shuffle=True, seed=seed)
-        # the per-epoch check during fit sees the same 1-in-k frames, and only with several epochs: after one
-        # epoch it would repeat the final evaluation (metrics.json, every validation crop, after the BN pass)
-        monitored = every_kth_frame(source, valid_indices, frame_stride) if int(epochs) > 1 else []
+        train_data = dataset_class(source, train_indices, batch_size, detector.input_size, augmentation, shuffle=True,
+                                   seed=seed, full_batches="drop")
+        # validation sees the same 1-in-k frames as training (neighbouring frames are near copies): the final
+        # evaluation after the BN pass (metrics.json) and, only with several epochs, the per-epoch check
+        # during fit (after one epoch it would repeat the final evaluation)
+        valid_strided = every_kth_frame(source, valid_indices, frame_stride)
+        monitored = valid_strided if int(epochs) > 1 else []
         valid_data = dataset_class(source, monitored, batch_size, detector.input_size) if len(monitored) else None
         if verbose:
             kept = "" if len(train_indices) == all_train else f" (1 frame in {int(frame_stride)}: {len(train_indices)} of {all_train})"
-            print(f"train-static: {len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops, "
+            checked = "" if len(valid_strided) == len(valid_indices) else f" ({len(valid_strided)} checked)"
+            print(f"train-static: {len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops{checked}, "
                   f"{len(source.class_names)} classes, {int(detector.input_size)} px, weights {weights or 'none'}; "
                   f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step{'' if len(train_data) == 1 else 's'}",
                   flush=True)
@@ -580,9 +605,9 @@ def train_static_detector(
             )
 
         evaluated_on = "validation" if len(valid_indices) else "train"
-        eval_indices = valid_indices if len(valid_indices) else train_indices
-        eval_data = dataset_class(source, eval_indices, batch_size, detector.input_size)
-        probabilities = classifier.predict(eval_data, verbose=0)
+        eval_indices = valid_strided if len(valid_strided) else valid_indices if len(valid_indices) else train_indices
+        eval_data = dataset_class(source, eval_indices, batch_size, detector.input_size, full_batches="pad")
+        probabilities = classifier.predict(eval_data, verbose=0)[: len(eval_indices)]
         true_labels = source.labels[eval_indices]
         predicted = probabilities.argmax(axis=-1)
         num_classes = len(source.class_names)

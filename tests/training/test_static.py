@@ -287,3 +287,68 @@ def test_train_static_downloads_nothing_by_default(tmp_path, monkeypatch):
     monkeypatch.setattr(keras.Sequential, "save", lambda self, path: open(path, "wb").close())
     assert cli.main(["train-static", "--out", str(tmp_path / "out"), "--epochs", "0", "--input-size", "75"]) == 0
     assert asked[0]["weights"] is None  # --weights none: Inception V3 from scratch
+
+
+def test_batches_do_not_depend_on_the_thread_or_order_that_reads_them(tmp_path):
+    """Each batch draws its augmentation from (seed, epoch, batch): reading batch 1 before
+    batch 0, or twice, gives the same pixels; the next epoch draws new ones."""
+    from stadnet_keras.training.static import Augmentation, _dataset_class
+
+    path = tmp_path / "features.h5"
+    write_static_features(path)
+    source = FeaturesSource(path)
+    dataset_class = _dataset_class()
+    indices = np.arange(len(source))
+
+    def batches(order):
+        data = dataset_class(source, indices, 4, SIZE, Augmentation(), shuffle=True, seed=3)
+        return {index: data[index][0] for index in order}, data
+
+    forward, first = batches([0, 1])
+    backward, _ = batches([1, 0, 1])
+    for index in (0, 1):
+        np.testing.assert_array_equal(forward[index], backward[index])
+    before = first[0][0]
+    first.on_epoch_end()
+    assert not np.array_equal(first[0][0], before)
+    source.close()
+
+
+def test_validation_uses_the_same_frame_stride_as_training(tmp_path):
+    path = tmp_path / "features.h5"
+    sizes = write_static_features(path)
+    metrics = train_static_detector(path, tmp_path / "out", input_size=SIZE, weights=None, epochs=1, batch_size=32,
+                                    verbose=0, run_eagerly=True, frame_stride=2, bn_recalibration_batches=0)
+    source = FeaturesSource(path)
+    frames = [int(item.split(":")[1]) for item in metrics["evaluated_items"]]
+    assert frames and all(frame % 2 == 0 for frame in frames)  # 3 frames per video: 0 and 2 are checked
+    assert metrics["num_valid"] == sizes["valid"] and metrics["num_evaluated"] < sizes["valid"]
+    assert np.asarray(metrics["confusion_counts"]).sum() == metrics["num_evaluated"]
+    source.close()
+
+
+def test_training_batches_are_full_and_prediction_batches_are_padded(tmp_path):
+    """Every call has the batch's shape, so Keras traces the step function once."""
+    from stadnet_keras.training.static import _dataset_class
+
+    path = tmp_path / "features.h5"
+    write_static_features(path)
+    source = FeaturesSource(path)
+    dataset_class = _dataset_class()
+    indices = np.arange(len(source))
+    batch = 4
+    assert len(indices) % batch  # a partial last batch exists
+    dropped = dataset_class(source, indices, batch, SIZE, shuffle=True, seed=1, full_batches="drop")
+    assert len(dropped) == len(indices) // batch
+    assert all(dropped[index][0].shape[0] == batch for index in range(len(dropped)))
+    padded = dataset_class(source, indices, batch, SIZE, full_batches="pad")
+    plain = dataset_class(source, indices, batch, SIZE)
+    last = len(plain) - 1
+    rows = len(indices) - last * batch
+    images, labels = padded[last]
+    assert images.shape[0] == batch and not images[rows:].any() and not labels[rows:].any()
+    np.testing.assert_array_equal(images[:rows], plain[last][0])
+    np.testing.assert_array_equal(labels[:rows], source.labels[indices[last * batch:]])
+    few = dataset_class(source, indices[: batch - 1], batch, SIZE, full_batches="drop")  # fewer crops than a batch
+    assert len(few) == 1 and few[0][0].shape[0] == batch - 1
+    source.close()
