@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -101,6 +102,73 @@ def atomic_directory(path) -> Iterator[Path]:
     finally:
         if temporary.exists():
             shutil.rmtree(temporary, ignore_errors=True)
+
+
+def leftover_temporaries(output) -> list[Path]:
+    """Temporary files and folders of interrupted atomic writes of ``output`` (nothing else).
+
+    :func:`temporary_beside` names a temporary ``.<stem>.<8 random
+    characters>.tmp<suffix>`` and :func:`atomic_directory`
+    ``.<name>.<8 random characters>.tmp``; a process that holds ``output``'s lock owns
+    every such file beside it (a writer still alive would hold the lock). The 8 characters
+    are those of :mod:`tempfile` (lower-case letters, digits, ``_``), so the temporaries
+    of another output whose name starts alike (``features.shard-1-of-2.h5`` beside
+    ``features.h5``) never match.
+
+    Args:
+        output: the output file or folder.
+
+    Returns:
+        The paths found, sorted.
+
+    Example:
+    >>> leftover_temporaries("out/features.h5")   # doctest: +SKIP
+    [PosixPath('out/.features.k2j4_x9a.tmp.h5')]
+    """
+    output = Path(output)
+    patterns = (
+        re.compile(rf"\.{re.escape(output.stem)}\.[a-z0-9_]{{8}}\.tmp{re.escape(output.suffix)}"),
+        re.compile(rf"\.{re.escape(output.name)}\.[a-z0-9_]{{8}}\.(tmp|old)"),
+    )
+    try:
+        names = os.listdir(output.parent if str(output.parent) else ".")
+    except FileNotFoundError:
+        return []
+    return sorted(output.parent / name for name in names if any(pattern.fullmatch(name) for pattern in patterns))
+
+
+def remove_paths(paths) -> list[Path]:
+    """Remove each file or folder of ``paths`` (a symbolic link itself, never its target); returns them."""
+    import shutil
+
+    removed = [Path(path) for path in paths]
+    for path in removed:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
+    return removed
+
+
+def remove_leftover_temporaries(output) -> list[Path]:
+    """Remove :func:`leftover_temporaries` of ``output`` (call it holding ``output``'s lock); returns them."""
+    return remove_paths(leftover_temporaries(output))
+
+
+def file_sha256(path) -> str:
+    """The SHA-256 (hex) of a file's bytes, read in 1 MiB blocks.
+
+    Example:
+    >>> file_sha256("static/static_detector.keras")   # doctest: +SKIP
+    '3f5a...'
+    """
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def atomic_write_bytes(path, data: bytes) -> Path:

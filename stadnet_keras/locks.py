@@ -25,7 +25,6 @@ import datetime
 import fcntl
 import json
 import os
-import re
 import socket
 import threading
 import time
@@ -132,55 +131,6 @@ def _try_lock(lock_file: Path) -> int | None:
         if same:
             return descriptor
         os.close(descriptor)
-
-
-def leftover_temporaries(output) -> list[Path]:
-    """Temporary files and folders of interrupted atomic writes of ``output`` (nothing else).
-
-    :func:`stadnet_keras.io.temporary_beside` names a temporary ``.<stem>.<8 random
-    characters>.tmp<suffix>`` and :func:`stadnet_keras.io.atomic_directory`
-    ``.<name>.<8 random characters>.tmp``; a process that holds ``output``'s lock owns
-    every such file beside it (a writer still alive would hold the lock). The 8 characters
-    are those of :mod:`tempfile` (lower-case letters, digits, ``_``), so the temporaries
-    of another output whose name starts alike (``features.shard-1-of-2.h5`` beside
-    ``features.h5``) never match.
-
-    Args:
-        output: the output file or folder.
-
-    Returns:
-        The paths found, sorted.
-
-    Example:
-    >>> leftover_temporaries("out/features.h5")   # doctest: +SKIP
-    [PosixPath('out/.features.k2j4_x9a.tmp.h5')]
-    """
-    output = Path(output)
-    patterns = (
-        re.compile(rf"\.{re.escape(output.stem)}\.[a-z0-9_]{{8}}\.tmp{re.escape(output.suffix)}"),
-        re.compile(rf"\.{re.escape(output.name)}\.[a-z0-9_]{{8}}\.(tmp|old)"),
-    )
-    try:
-        names = os.listdir(output.parent if str(output.parent) else ".")
-    except FileNotFoundError:
-        return []
-    return sorted(output.parent / name for name in names if any(pattern.fullmatch(name) for pattern in patterns))
-
-
-def remove_leftover_temporaries(output) -> list[Path]:
-    """Remove :func:`leftover_temporaries` of ``output`` (call it holding ``output``'s lock); returns them."""
-    import shutil
-
-    found = leftover_temporaries(output)
-    for path in found:
-        if path.is_dir():
-            shutil.rmtree(path, ignore_errors=True)
-        else:
-            try:
-                path.unlink()
-            except FileNotFoundError:
-                pass
-    return found
 
 
 class OutputLock:

@@ -57,7 +57,7 @@ import numpy as np
 
 from stadnet_keras.data.crops_codec import crop_dataset
 from stadnet_keras.data.hdf5 import SampleFile, embeddings_writer, partial_path
-from stadnet_keras.io import atomic_path
+from stadnet_keras.io import atomic_path, file_sha256 as io_file_sha256
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -136,11 +136,7 @@ def embed_frames(detector, images, present=None, batch_size=64):
 
 def file_sha256(path) -> str:
     """``"sha256:<hex>"`` of a file's bytes (the detector a partial embeddings file was started with)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return f"sha256:{digest.hexdigest()}"
+    return f"sha256:{io_file_sha256(path)}"
 
 
 def weights_sha256(model) -> str:
@@ -299,7 +295,7 @@ def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, ove
     """:func:`embed_features` once ``out_path``'s lock is held."""
     from tqdm.auto import tqdm
 
-    from stadnet_keras.locks import remove_leftover_temporaries
+    from stadnet_keras.io import remove_leftover_temporaries
 
     remove_leftover_temporaries(out_path)
     if out_path.exists() and not overwrite:

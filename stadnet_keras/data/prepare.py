@@ -922,7 +922,7 @@ def _prepare_locked(records, out: Path, class_names, config: PrepareConfig, work
                     keep_empty: bool, started: float, embedder=None) -> PrepareResult:
     """:func:`prepare_dataset` once ``out``'s lock is held."""
     from stadnet_keras.data.store import FeatureStore, earlier_rows, part_is_complete, previous_path, up_to_date
-    from stadnet_keras.locks import remove_leftover_temporaries
+    from stadnet_keras.io import remove_leftover_temporaries
 
     for leftover in (out, failures_path):  # what killed runs of this output left (this run holds the lock)
         remove_leftover_temporaries(leftover)

@@ -30,7 +30,6 @@ Example:
 
 from __future__ import annotations
 
-import hashlib
 from pathlib import Path
 from typing import Sequence
 
@@ -38,15 +37,7 @@ import numpy as np
 
 from stadnet_keras.data.embed import embed_frames
 from stadnet_keras.data.hdf5 import POSE_DIM, embeddings_layout, embeddings_schema
-
-
-def file_sha256(path) -> str:
-    """The SHA-256 of a file, read in 1 MiB blocks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+from stadnet_keras.io import file_sha256
 
 
 def embed_settings(detector, path, class_names: Sequence[str], batch_size: int = 64) -> dict:

@@ -45,7 +45,6 @@ Example:
 from __future__ import annotations
 
 import datetime
-import hashlib
 import importlib.metadata
 import json
 import logging
@@ -53,6 +52,8 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from stadnet_keras.io import file_sha256
 
 #: export formats -> file (or folder) suffix
 FORMATS = {"savedmodel": ".savedmodel", "tflite": ".tflite", "onnx": ".onnx"}
@@ -339,14 +340,6 @@ def parity(model, exported: ExportedModel, inputs: dict) -> dict[str, float]:
 
 
 # --------------------------------------------------------------------------- model card
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _version(distribution: str) -> str | None:
     try:
         return importlib.metadata.version(distribution)
@@ -388,7 +381,7 @@ def _run_info(artifacts) -> dict:
     info = run.provenance() if run.file(run.RUN_INFO).is_file() else {}
     models = {}
     for name, path in (("head", run.model_path()), ("static_detector", run.static_detector_path())):
-        models[name] = {"file": str(Path(path).resolve()), "sha256": _sha256(Path(path))}
+        models[name] = {"file": str(Path(path).resolve()), "sha256": file_sha256(path)}
     return {"path": str(run.path.resolve()), "seed": info.get("seed"), "git_commit": info.get("git_commit"),
             "trained_with": info.get("version"), "started": info.get("started"), "models": models}
 

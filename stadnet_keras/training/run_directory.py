@@ -81,7 +81,17 @@ import time
 import zipfile
 from pathlib import Path
 
-from stadnet_keras.io import atomic_directory, atomic_path, atomic_write_json, atomic_write_text, publish, read_json, temporary_beside
+from stadnet_keras.io import (
+    atomic_directory,
+    atomic_path,
+    atomic_write_json,
+    atomic_write_text,
+    leftover_temporaries,
+    publish,
+    read_json,
+    remove_paths,
+    temporary_beside,
+)
 
 #: Columns of `history.csv`.
 HISTORY_COLUMNS = ("epoch", "phase", "loss", "accuracy", "val_loss", "val_accuracy", "lr")
@@ -560,12 +570,10 @@ class RunDirectory:
         """The hidden temporary files and folders a killed `stadnet train` left in this run.
 
         Only the run's own names: the temporaries of each file the run writes
-        (:func:`stadnet_keras.locks.leftover_temporaries`: `.<stem>.<8 characters>.tmp<suffix>`)
+        (:func:`stadnet_keras.io.leftover_temporaries`: `.<stem>.<8 characters>.tmp<suffix>`)
         and `.epoch-NNNN.<8 characters>.tmp` / `.old` checkpoint folders; anything else in
         the directory is left alone.
         """
-        from stadnet_keras.locks import leftover_temporaries
-
         found = set()
         for name in (self.CONFIG, self.RUN_INFO, self.CLASS_NAMES, self.DATA, self.STATE, self.HISTORY, self.HEAD,
                      self.STATIC_DETECTOR, self.LAST, self.BEST, self.PRETRAIN):
@@ -577,13 +585,7 @@ class RunDirectory:
 
     def clean_temporary(self) -> list[Path]:
         """Remove :meth:`temporary_files` (call it holding the run's lock); returns what was removed."""
-        removed = self.temporary_files()
-        for item in removed:
-            if item.is_dir() and not item.is_symlink():
-                shutil.rmtree(item, ignore_errors=True)
-            else:
-                item.unlink(missing_ok=True)
-        return removed
+        return remove_paths(self.temporary_files())
 
     def history(self) -> list[dict]:
         """Rows of `history.csv` (:func:`read_history`); [] when the run has none."""
