@@ -218,14 +218,15 @@ class FeaturesSource:
 
     def load(self, index, size):
         """Returns ``(image (S, S, 3) uint8 RGB, background mask (S, S) bool)``."""
-        import h5py
-
         with self._opening:
-            if self._handle is None:
-                self._handle = h5py.File(self.path, "r")
-        from stadnet_keras.data.crops_codec import crop_dataset
+            if self._handle is None:  # opened once; the two crop datasets looked up once (JPEG / PNG decoded)
+                import h5py
 
-        dataset = crop_dataset(self._handle, "left" if self.side[index] == 0 else "right")  # JPEG / PNG decoded
+                from stadnet_keras.data.crops_codec import crop_dataset
+
+                self._handle = h5py.File(self.path, "r")
+                self._crops = (crop_dataset(self._handle, "left"), crop_dataset(self._handle, "right"))
+        dataset = self._crops[int(self.side[index])]
         image = _resize(np.asarray(dataset[self.sample[index], self.frame[index]]), size)
         return image, background_mask(image)
 
