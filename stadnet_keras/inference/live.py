@@ -85,7 +85,13 @@ _FEATURE_REACH = 2
 logger = logging.getLogger(__name__)
 
 
-def _stats(values) -> dict:
+def latency_stats(values) -> dict:
+    """``{"median", "p95", "mean", "count"}`` of a list of timings (``None`` when empty): the latency summary's entries.
+
+    Example:
+    >>> latency_stats([1.0, 2.0, 3.0])["median"]
+    2.0
+    """
     if not len(values):
         return {"median": None, "p95": None, "mean": None, "count": 0}
     array = np.asarray(values, np.float64)
@@ -641,14 +647,14 @@ class StreamRecognizer:
             "fps": self.fps,
             "frames": int(self._filtered),
             "gestures": len(self.events),
-            "frame_ms": _stats(self.frame_times_ms),
-            "pose_ms": _stats(self.pose_times_ms),
-            "cnn_ms": _stats(self.cnn_times_ms),
-            "head_ms": _stats(self.head_times_ms),
-            "step_ms": _stats(self.step_times_ms),
-            "report_delay_frames": _stats([event.delay_frames for event in self.events]),
-            "report_delay_ms": _stats([event.delay_ms for event in self.events]),
-            "wall_delay_ms": _stats([event.wall_delay_ms for event in self.events]),
+            "frame_ms": latency_stats(self.frame_times_ms),
+            "pose_ms": latency_stats(self.pose_times_ms),
+            "cnn_ms": latency_stats(self.cnn_times_ms),
+            "head_ms": latency_stats(self.head_times_ms),
+            "step_ms": latency_stats(self.step_times_ms),
+            "report_delay_frames": latency_stats([event.delay_frames for event in self.events]),
+            "report_delay_ms": latency_stats([event.delay_ms for event in self.events]),
+            "wall_delay_ms": latency_stats([event.wall_delay_ms for event in self.events]),
         }
 
     def format_latency(self) -> str:

@@ -78,7 +78,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from stadnet_keras.inference.live import _stats  # median / p95 / mean / count, as the recognizer reports them
+from stadnet_keras.inference.live import latency_stats
 
 #: Seconds a blocked queue operation waits before looking at the stop flags again.
 POLL_S = 0.05
@@ -543,11 +543,11 @@ class PipelinedStream:
             "dropped_before_recognition": int(self._dropped["recognition"]),
             "fps_in": _rate(self._read_times),
             "fps_out": _rate(self._push_done_times),
-            "end_to_end_ms": _stats(self._end_to_end_ms),
-            "pipeline_delay_ms": _stats(self._pipeline_ms),
-            "gesture_delay_ms": _stats(self._gesture_ms),
-            "pose_ms": _stats(self._pose_ms),
-            "push_ms": _stats(self._push_ms),
+            "end_to_end_ms": latency_stats(self._end_to_end_ms),
+            "pipeline_delay_ms": latency_stats(self._pipeline_ms),
+            "gesture_delay_ms": latency_stats(self._gesture_ms),
+            "pose_ms": latency_stats(self._pose_ms),
+            "push_ms": latency_stats(self._push_ms),
             "wall_s": float(wall_s),
             "cpu_s": float(cpu_s),
             "cores_used": float(cpu_s / wall_s) if wall_s > 0 else None,
