@@ -101,9 +101,11 @@ class NativeLogFilter:
         os.dup2(write_end, 2)
         os.close(write_end)
         self._python_stderr = sys.stderr
-        # Python keeps writing to the real stderr (a terminal stays a terminal)
+        # Python keeps writing to the real stderr (a terminal stays a terminal), line-buffered as
+        # Python's own stderr: a line (or a flushed progress bar) is one write, so the lines the
+        # reader forwards never land inside it
         sys.stderr = io.TextIOWrapper(io.FileIO(os.dup(self.saved), "w"), encoding=getattr(sys.stderr, "encoding", None)
-                                      or "utf-8", errors="backslashreplace", line_buffering=True, write_through=True)
+                                      or "utf-8", errors="backslashreplace", line_buffering=True)
         self.thread = threading.Thread(target=self._pump, args=(read_end,), name="stadnet-native-log-filter", daemon=True)
         self.thread.start()
         return self

@@ -99,6 +99,23 @@ def test_native_log_lines_are_told_from_ours():
         assert not is_native_log_line(ours), ours
 
 
+def test_python_lines_stay_whole_beside_forwarded_native_lines():
+    """Python's stderr writes a line at once: the filter's forwarded lines never land inside one."""
+    script = (
+        "import os, sys\n"
+        "from stadnet_keras.commands.logs import quiet_logs\n"
+        "with quiet_logs('quiet'):\n"
+        "    for index in range(500):\n"
+        "        os.write(2, b'native text of ours %d\\n' % index)\n"
+        "        print('python stderr line', index, file=sys.stderr)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=60)
+    assert result.returncode == 0, result.stderr.decode()[-2000:]
+    lines = result.stderr.decode().splitlines()
+    assert sorted(lines) == sorted([f"native text of ours {index}" for index in range(500)]
+                                   + [f"python stderr line {index}" for index in range(500)])
+
+
 @pytest.mark.parametrize("level", ["quiet", "verbose"])
 def test_quiet_mode_filters_descriptor_2_in_a_real_process(level):
     script = (
