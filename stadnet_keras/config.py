@@ -91,6 +91,11 @@ class StaticDetectorConfig:
             (neighbouring frames are near copies; validation keeps every frame).
         bn_recalibration_batches: training batches over which the BatchNorm statistics
             are re-estimated after training (0: off).
+        batch_norm_momentum: the momentum of the BatchNorm moving statistics while the
+            detector trains (`null`: Inception V3's 0.99); the saved detector keeps 0.99.
+            A short run from scratch needs a lower one (0.9) or the recalibration pass.
+        graph_optimizer: TensorFlow's graph optimizer (grappler) on the training step
+            (`false` saves its 3 s on a short CPU run; keep it on a GPU).
     """
 
     input_size: Optional[int] = None
@@ -102,6 +107,8 @@ class StaticDetectorConfig:
     embed_batch_size: int = 64
     frame_stride: int = 1
     bn_recalibration_batches: int = 50
+    batch_norm_momentum: Optional[float] = None
+    graph_optimizer: bool = True
 
 
 @dataclass
@@ -456,6 +463,7 @@ FIELD_RANGES = {
     "static_detector.embed_batch_size": _COUNT,
     "static_detector.frame_stride": _COUNT,
     "static_detector.bn_recalibration_batches": _NON_NEGATIVE,
+    "static_detector.batch_norm_momentum": Range(0, 1, integer=False, open_maximum=True, note="or null"),
     "data.validation_fraction": _FRACTION,
     "data.shuffle_buffer": _COUNT,
     "model.sequence_length": _COUNT,

@@ -64,6 +64,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bn-recalibration-batches", type=int, default=None,
                         help="batches over which BatchNorm statistics are re-estimated after training (0: off; "
                              "default: static_detector.bn_recalibration_batches, 50)")
+    parser.add_argument("--batch-norm-momentum", type=float, default=None, metavar="M",
+                        help="BatchNorm momentum while training, in [0, 1) (short runs from scratch: 0.9; "
+                             "default: static_detector.batch_norm_momentum, Inception V3's 0.99)")
     parser.add_argument("--frame-stride", type=int, default=None, metavar="K",
                         help="features file: train and validate on the crops of every K-th frame (neighbouring "
                              "frames are near copies; default: static_detector.frame_stride, 1)")
@@ -146,6 +149,8 @@ def run(args) -> int:
         run_eagerly=args.run_eagerly or settings.run_eagerly,
         bn_recalibration_batches=given_or(args.bn_recalibration_batches, settings.bn_recalibration_batches),
         frame_stride=given_or(args.frame_stride, settings.frame_stride),
+        batch_norm_momentum=given_or(args.batch_norm_momentum, settings.batch_norm_momentum),
+        graph_optimizer=settings.graph_optimizer,
     )
     print(
         f"{metrics['evaluated_on']} accuracy {metrics['accuracy']:.1%} on {metrics['num_evaluated']} crops "

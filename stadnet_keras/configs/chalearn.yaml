@@ -25,6 +25,8 @@ static_detector:            # `stadnet train-static` and `stadnet embed`
   embed_batch_size: 64      # ours: frames per detector call in `stadnet embed`
   frame_stride: 1           # train on every k-th frame's crops (1: all)
   bn_recalibration_batches: 50   # batches re-estimating the BatchNorm statistics after training
+  batch_norm_momentum: null # BatchNorm momentum while training (null: Inception V3's 0.99)
+  graph_optimizer: true     # TensorFlow's grappler on the train step (its layout passes matter on a GPU)
 depth:
   weights: null             # null = the shipped weights/depth (trained on generated poses, weights/depth/README.md)
 data:

@@ -20,7 +20,9 @@ static_detector:
   run_eagerly: false
   embed_batch_size: 64
   frame_stride: 2           # ours: neighbouring frames at 10 fps are near copies (validation too; 3 lost 14 points)
-  bn_recalibration_batches: 20   # ours: 640 crops are enough for the BatchNorm statistics
+  bn_recalibration_batches: 0    # ours: not needed with the momentum below (the 20-batch pass cost 13 s)
+  batch_norm_momentum: 0.9  # ours: moving statistics that follow 68 steps from scratch (0.99 needs the pass)
+  graph_optimizer: false    # ours: grappler took 3 s of the 10 s first step and no step got faster (CPU)
 depth:
   weights: null             # null = the shipped weights/depth
 data:

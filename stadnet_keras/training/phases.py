@@ -39,6 +39,8 @@ from dataclasses import dataclass, field
 
 import keras
 
+from stadnet_keras.training.compiling import compile_for_fit
+
 #: the four transfer phases, in order
 PHASES = ("head", "last_rnn", "all_rnn", "all")
 #: the pre-training stage unlocks what phase `all` unlocks
@@ -327,7 +329,8 @@ def fit_phases(
                 optimizer = optimizer_factory(phase)
             # a dict of per-output metrics (the three-output full model) is passed as is
             compile_metrics = dict(metrics) if isinstance(metrics, dict) else list(metrics)
-            model.compile(optimizer=optimizer, loss=loss, metrics=compile_metrics, **dict(compile_kwargs or {}))
+            # optimizer and metric variables built up front, so fit traces its train step once
+            compile_for_fit(model, optimizer, loss, compile_metrics, **dict(compile_kwargs or {}))
         resume_optimizer = None
         unlock = PhaseUnlock(name, end_epoch=end, start_epoch=start)
         for callback in callbacks:

@@ -35,6 +35,7 @@ validation keeps every frame). The output folder gets:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import threading
@@ -156,6 +157,11 @@ class FolderSource:
         return np.sort(np.asarray(train, "int64")), np.sort(np.asarray(valid, "int64"))
 
 
+#: h5py chunk cache per crop dataset while the static detector reads a features file
+#: (each of ``left`` / ``right``): the demo's 104 videos of 75-px crops are 70 MB a hand
+CROP_CHUNK_CACHE_BYTES = 256 * 2**20
+
+
 class FeaturesSource:
     """Labelled hand crops of a features HDF5 (per-frame ``static_left`` / ``static_right``)."""
 
@@ -224,7 +230,10 @@ class FeaturesSource:
 
                 from stadnet_keras.data.crops_codec import crop_dataset
 
-                self._handle = h5py.File(self.path, "r")
+                # a whole video's crops are one chunk: with h5py's 1 MiB cache a shuffled batch
+                # decompressed a chunk for every crop (1.6 ms each at 75 px, 51 ms a batch); this
+                # cache keeps the chunks already read, so each is decompressed about once an epoch
+                self._handle = h5py.File(self.path, "r", rdcc_nbytes=CROP_CHUNK_CACHE_BYTES, rdcc_nslots=100_003)
                 self._crops = (crop_dataset(self._handle, "left"), crop_dataset(self._handle, "right"))
         dataset = self._crops[int(self.side[index])]
         image = _resize(np.asarray(dataset[self.sample[index], self.frame[index]]), size)
@@ -404,6 +413,64 @@ def _dataset_class():
 # ---------------------------------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def without_graph_optimizer():
+    """TensorFlow's graph optimizer (grappler) off for the functions first run inside the block.
+
+    Grappler rewrites a traced step before its first run. For Inception V3's train step
+    at 75 px on the 2-core CPU it took 3 s of the 10 s first step and left the steps
+    no faster (0.37 s a batch of 32 either way, ``train_on_batch``), so a run of a few
+    dozen steps is quicker without it. It stays on by default: on a GPU its layout and
+    fusion passes matter. The previous options are restored afterwards.
+    """
+    import tensorflow as tf
+
+    saved = tf.config.optimizer.get_experimental_options()
+    tf.config.optimizer.set_experimental_options({"disable_meta_optimizer": True})
+    try:
+        yield
+    finally:
+        tf.config.optimizer.set_experimental_options({"disable_meta_optimizer": bool(saved.get("disable_meta_optimizer", False))})
+
+
+def _batch_norm_layers(model):
+    import keras
+
+    return [layer for layer in model._flatten_layers() if isinstance(layer, keras.layers.BatchNormalization)]
+
+
+@contextlib.contextmanager
+def override_batch_norm_momentum(model, momentum):
+    """Every BatchNormalization layer of ``model`` uses ``momentum`` inside the block.
+
+    Keras reads the momentum when it traces a step, so the block must hold the ``fit``.
+    Inception V3's 0.99 averages the batch statistics over the last ~100 steps: a
+    detector trained from scratch for a few dozen steps keeps moving statistics that
+    lag far behind its weights and is near chance in inference mode. 0.9 (the last ~10
+    steps) follows them; on the demo's crops it gave 79.0 % held-out accuracy without the
+    recalibration pass, against 71.6 % with 0.99 and the 20-batch pass (seed 7), and it
+    costs nothing. The momentum is restored afterwards, so the saved detector keeps 0.99.
+
+    Args:
+        model: a Keras model.
+        momentum: a number in ``[0, 1)``, or None to leave the layers as they are.
+    """
+    layers = _batch_norm_layers(model)
+    saved = [layer.momentum for layer in layers]
+    try:
+        if momentum is not None:
+            for layer in layers:
+                layer.momentum = float(momentum)
+        yield len(layers)
+    finally:
+        for layer, value in zip(layers, saved):
+            layer.momentum = value
+
+
+#: crops per forward call of the BatchNorm recalibration pass (eager: fewer, larger calls)
+RECALIBRATION_BATCH = 128
+
+
 def recalibrate_batch_norm(model, batches, max_batches: int = 50) -> int:
     """Re-estimate every BatchNormalization layer's moving statistics ("precise BN").
 
@@ -423,9 +490,7 @@ def recalibrate_batch_norm(model, batches, max_batches: int = 50) -> int:
     Returns:
         The number of batches used.
     """
-    import keras
-
-    layers = [layer for layer in model._flatten_layers() if isinstance(layer, keras.layers.BatchNormalization)]
+    layers = _batch_norm_layers(model)
     if not layers:
         return 0
     momenta = [layer.momentum for layer in layers]
@@ -505,6 +570,8 @@ def train_static_detector(
     run_eagerly=False,
     bn_recalibration_batches=50,
     frame_stride=1,
+    batch_norm_momentum=None,
+    graph_optimizer=True,
 ):
     """Trains the static detector on an image folder or a features HDF5 (module docs).
 
@@ -532,6 +599,10 @@ def train_static_detector(
             frame only (module docs); 1 keeps every frame. The per-epoch validation during
             ``fit`` (only with several epochs) uses the same frames; ``metrics.json``
             evaluates every validation crop after the BatchNorm pass.
+        batch_norm_momentum: BatchNorm momentum while training (None: Inception V3's
+            0.99; :func:`override_batch_norm_momentum`); the saved detector keeps 0.99.
+        graph_optimizer: run TensorFlow's graph optimizer (grappler) on the traced steps;
+            False skips it (:func:`without_graph_optimizer`).
 
     Returns:
         The metrics dict written to ``metrics.json``.
@@ -543,15 +614,20 @@ def train_static_detector(
     """
     import keras
 
+    from stadnet_keras.training.compiling import FusedAdam, compile_for_fit
+
     out = Path(out)
     verbose = keras_verbosity(verbose)
     if int(epochs) < 1 or int(batch_size) < 1:
         raise ValueError(f"`epochs` and `batch_size` must be at least 1. Received: epochs={epochs}, batch_size={batch_size}")
     if int(frame_stride) < 1:
         raise ValueError(f"`frame_stride` must be at least 1. Received: frame_stride={frame_stride}")
+    if batch_norm_momentum is not None and not 0.0 <= float(batch_norm_momentum) < 1.0:
+        raise ValueError(f"`batch_norm_momentum` must be in [0, 1) or None. Received: batch_norm_momentum={batch_norm_momentum}")
     if not 0.0 <= float(validation_split) < 1.0:
         raise ValueError(f"`validation_split` must be in [0, 1). Received: validation_split={validation_split}")
     source = open_source(data)
+    optimizing = contextlib.ExitStack()  # holds the graph-optimizer setting until the evaluation is done
     try:
         rng = np.random.default_rng(seed)
         train_indices, valid_indices = source.split(float(validation_split), rng)
@@ -569,10 +645,11 @@ def train_static_detector(
             class_names=source.class_names,
         )
         classifier = keras.Model(detector.input, detector.output["static_gesture"], name="static_classifier")
-        classifier.compile(
-            optimizer=keras.optimizers.Adam(learning_rate),
-            loss="sparse_categorical_crossentropy",
-            metrics=["accuracy"],
+        compile_for_fit(  # optimizer and metric variables built up front: fit traces its step once
+            classifier,
+            FusedAdam(learning_rate),
+            "sparse_categorical_crossentropy",
+            ["accuracy"],
             jit_compile=False,
             run_eagerly=bool(run_eagerly),
         )
@@ -597,18 +674,26 @@ def train_static_detector(
                   f"{len(source.class_names)} classes, {int(detector.input_size)} px, weights {weights or 'none'}; "
                   f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step{'' if len(train_data) == 1 else 's'}",
                   flush=True)
-        history = classifier.fit(train_data, validation_data=valid_data, epochs=int(epochs), verbose=verbose)
+        if not graph_optimizer:  # for the train and predict steps
+            optimizing.enter_context(without_graph_optimizer())
+        with override_batch_norm_momentum(detector, batch_norm_momentum):
+            history = classifier.fit(train_data, validation_data=valid_data, epochs=int(epochs), verbose=verbose)
         if bn_recalibration_batches:
+            # the same crops as `bn_recalibration_batches` training batches, in calls of at least
+            # RECALIBRATION_BATCH crops: the pass runs eagerly, where each call costs ~0.45 s of overhead
+            # besides ~4 ms per 75-px crop (20 calls of 32 took 13 s, 5 of 128 take 5 s)
+            per_call = max(int(batch_size), RECALIBRATION_BATCH)
             recalibrate_batch_norm(
                 detector,
-                dataset_class(source, train_indices, batch_size, detector.input_size, None, shuffle=True, seed=seed + 1),
-                int(bn_recalibration_batches),
+                dataset_class(source, train_indices, per_call, detector.input_size, None, shuffle=True, seed=seed + 1),
+                math.ceil(int(bn_recalibration_batches) * int(batch_size) / per_call),
             )
 
         evaluated_on = "validation" if len(valid_indices) else "train"
         eval_indices = valid_strided if len(valid_strided) else valid_indices if len(valid_indices) else train_indices
         eval_data = dataset_class(source, eval_indices, batch_size, detector.input_size, full_batches="pad")
-        probabilities = classifier.predict(eval_data, verbose=0)[: len(eval_indices)]
+        with optimizing:
+            probabilities = classifier.predict(eval_data, verbose=0)[: len(eval_indices)]
         true_labels = source.labels[eval_indices]
         predicted = probabilities.argmax(axis=-1)
         num_classes = len(source.class_names)
@@ -645,6 +730,8 @@ def train_static_detector(
             "augment": bool(augment),
             "bn_recalibration_batches": int(bn_recalibration_batches),
             "frame_stride": int(frame_stride),
+            "batch_norm_momentum": None if batch_norm_momentum is None else float(batch_norm_momentum),
+            "graph_optimizer": bool(graph_optimizer),
             "flip": bool(flip),
             "seed": int(seed),
             "history": {key: [float(value) for value in values] for key, values in history.history.items()},
@@ -661,5 +748,6 @@ def train_static_detector(
             detector.save(temporary)
         return metrics
     finally:
+        optimizing.close()
         if hasattr(source, "close"):
             source.close()

@@ -56,6 +56,7 @@ import keras
 import numpy as np
 
 from stadnet_keras.config import StaDNetConfig
+from stadnet_keras.training.compiling import compile_for_fit
 from stadnet_keras.training.phases import (
     PRETRAIN,
     Phase,
@@ -493,8 +494,7 @@ def _resume_model(run: RunDirectory, state: dict, config: StaDNetConfig):
         optimizer = make_optimizer(training.pretrain.learning_rate, training.pretrain.decay)
     else:
         optimizer = make_optimizer(training.learning_rate, training.decay)
-    model.compile(optimizer=optimizer, loss="sparse_categorical_crossentropy", metrics=["accuracy"])
-    optimizer.build(model.trainable_variables)
+    compile_for_fit(model, optimizer, "sparse_categorical_crossentropy", ["accuracy"])
     model.load_weights(os.fspath(files["last"]))
     if random_state is not None:  # last: loading drew new dropout seeds from Python's generator
         restore_random_state(random_state, model)

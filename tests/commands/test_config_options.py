@@ -83,12 +83,15 @@ def test_train_static_passes_config_values_and_explicit_options_win(tmp_path, mo
     base = ["train-static", str(features), "--out", str(tmp_path / "out"), "--config", "demo"]
     assert main(base) == 0
     assert main(base + ["--epochs", "7", "--weights", "imagenet", "--set", "static_detector.batch_size=4",
-                        "--set", "static_detector.run_eagerly=true"]) == 0
+                        "--set", "static_detector.run_eagerly=true", "--batch-norm-momentum", "0.8",
+                        "--set", "static_detector.graph_optimizer=true"]) == 0
     preset, explicit = calls
     assert (preset["input_size"], preset["weights"], preset["epochs"], preset["batch_size"]) == (75, None, 1, 32)
     assert preset["run_eagerly"] is False and preset["learning_rate"] == pytest.approx(1e-3)
-    assert (preset["frame_stride"], preset["bn_recalibration_batches"], preset["augment"]) == (2, 20, True)
+    assert (preset["frame_stride"], preset["bn_recalibration_batches"], preset["augment"]) == (2, 0, True)
+    assert (preset["batch_norm_momentum"], preset["graph_optimizer"]) == (0.9, False)
     assert (explicit["weights"], explicit["epochs"], explicit["batch_size"], explicit["run_eagerly"]) == ("imagenet", 7, 4, True)
+    assert (explicit["batch_norm_momentum"], explicit["graph_optimizer"]) == (0.8, True)
 
 
 def test_prepare_reads_the_prepare_and_depth_sections(tmp_path, monkeypatch):

@@ -29,6 +29,7 @@ BAD_VALUES = {
     "static_detector.embed_batch_size": ("0", "an integer >= 1"),
     "static_detector.frame_stride": ("0", "an integer >= 1"),
     "static_detector.bn_recalibration_batches": ("-1", "an integer >= 0"),
+    "static_detector.batch_norm_momentum": ("1.0", "a finite number in [0, 1)"),
     "data.validation_fraction": ("1.0", "a finite number in [0, 1)"),
     "data.shuffle_buffer": ("0", "an integer >= 1"),
     "model.sequence_length": ("0", "an integer >= 1"),

@@ -171,8 +171,10 @@ def test_pipeline_sections_state_crops_frames_backend_and_weights_once():
         assert config.static_detector.weights == "imagenet" and config.static_detector.input_size is None
     assert demo.prepare.crop_size == 75 and detector_weights(demo.static_detector.weights) is None
     assert demo.static_detector.epochs == 1 and demo.static_detector.batch_size == 32
-    assert demo.static_detector.frame_stride == 2 and demo.static_detector.bn_recalibration_batches == 20
+    assert demo.static_detector.frame_stride == 2 and demo.static_detector.bn_recalibration_batches == 0
+    assert (demo.static_detector.batch_norm_momentum, demo.static_detector.graph_optimizer) == (0.9, False)
     assert (chalearn.static_detector.frame_stride, chalearn.static_detector.bn_recalibration_batches) == (1, 50)
+    assert (chalearn.static_detector.batch_norm_momentum, chalearn.static_detector.graph_optimizer) == (None, True)
     for config in (chalearn, praxis, demo):
         assert config.prepare.backend == "mediapipe" and config.depth.weights is None
     # without --config: the dataclass defaults, which are the commands' old defaults

@@ -352,3 +352,73 @@ def test_training_batches_are_full_and_prediction_batches_are_padded(tmp_path):
     few = dataset_class(source, indices[: batch - 1], batch, SIZE, full_batches="drop")  # fewer crops than a batch
     assert len(few) == 1 and few[0][0].shape[0] == batch - 1
     source.close()
+
+
+# ------------------------------------------------------------------------- short runs from scratch
+
+
+def test_batch_norm_momentum_is_overridden_inside_the_block_only():
+    from stadnet_keras.training.static import override_batch_norm_momentum
+
+    inputs = keras.Input((3,))
+    inner = keras.Sequential([keras.layers.BatchNormalization(momentum=0.99)])
+    model = keras.Model(inputs, keras.layers.BatchNormalization(momentum=0.95)(inner(inputs)))
+    layers = [layer for layer in model._flatten_layers() if isinstance(layer, keras.layers.BatchNormalization)]
+    with override_batch_norm_momentum(model, 0.9) as count:
+        assert count == 2 and [layer.momentum for layer in layers] == [0.9, 0.9]  # nested models too
+    assert sorted(layer.momentum for layer in layers) == [0.95, 0.99]
+    with pytest.raises(RuntimeError), override_batch_norm_momentum(model, 0.5):
+        raise RuntimeError("fit failed")
+    assert sorted(layer.momentum for layer in layers) == [0.95, 0.99]
+    with override_batch_norm_momentum(model, None):
+        assert sorted(layer.momentum for layer in layers) == [0.95, 0.99]
+
+
+def test_a_lower_momentum_moves_the_moving_mean_further_in_a_fit():
+    """Keras reads the momentum when it traces the step: the override must hold during fit."""
+    from stadnet_keras.training.static import override_batch_norm_momentum
+
+    def moving_mean_after_fit(momentum):
+        keras.utils.set_random_seed(0)
+        inputs = keras.Input((2,))
+        norm = keras.layers.BatchNormalization(momentum=0.99)
+        model = keras.Model(inputs, keras.layers.Dense(1)(norm(inputs)))
+        model.compile(optimizer="sgd", loss="mse")
+        x = np.full((40, 2), 10.0, "float32")
+        with override_batch_norm_momentum(model, momentum):
+            model.fit(x, np.zeros((40, 1), "float32"), batch_size=8, epochs=1, verbose=0)
+        return float(np.asarray(norm.moving_mean)[0]), norm.momentum
+
+    # 5 steps from 0 towards a batch mean of 10: 10 * (1 - m^5)
+    slow, kept = moving_mean_after_fit(None)
+    fast, restored = moving_mean_after_fit(0.5)
+    assert slow == pytest.approx(10 * (1 - 0.99**5), rel=1e-4)
+    assert fast == pytest.approx(10 * (1 - 0.5**5), rel=1e-4)
+    assert kept == restored == 0.99
+
+
+def test_without_graph_optimizer_restores_the_previous_setting():
+    import tensorflow as tf
+
+    from stadnet_keras.training.static import without_graph_optimizer
+
+    before = bool(tf.config.optimizer.get_experimental_options().get("disable_meta_optimizer", False))
+    with without_graph_optimizer():
+        assert tf.config.optimizer.get_experimental_options()["disable_meta_optimizer"] is True
+        # a function first run here still computes the same result
+        assert float(tf.function(lambda x: tf.reduce_sum(x * 2.0))(tf.ones(3))) == 6.0
+    assert bool(tf.config.optimizer.get_experimental_options().get("disable_meta_optimizer", False)) == before
+
+
+def test_train_static_records_the_short_run_settings_and_rejects_a_bad_momentum(tmp_path):
+    path = tmp_path / "features.h5"
+    write_static_features(path)
+    with pytest.raises(ValueError, match=r"batch_norm_momentum.*\[0, 1\).*Received: batch_norm_momentum=1.0"):
+        train_static_detector(path, tmp_path / "bad", input_size=SIZE, weights=None, batch_norm_momentum=1.0)
+    metrics = train_static_detector(path, tmp_path / "out", input_size=SIZE, weights=None, epochs=1, batch_size=4,
+                                    verbose=0, run_eagerly=True, bn_recalibration_batches=0,
+                                    batch_norm_momentum=0.9, graph_optimizer=False)
+    assert (metrics["batch_norm_momentum"], metrics["graph_optimizer"]) == (0.9, False)
+    detector = keras.saving.load_model(tmp_path / "out" / "static_detector.keras", safe_mode=True)
+    momenta = {layer.momentum for layer in detector._flatten_layers() if isinstance(layer, keras.layers.BatchNormalization)}
+    assert momenta == {0.99}  # the saved detector keeps Inception V3's momentum
