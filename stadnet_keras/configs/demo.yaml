@@ -23,6 +23,8 @@ static_detector:
   bn_recalibration_batches: 0    # ours: not needed with the momentum below (the 20-batch pass cost 13 s)
   batch_norm_momentum: 0.9  # ours: moving statistics that follow 68 steps from scratch (0.99 needs the pass)
   graph_optimizer: false    # ours: grappler took 3 s of the 10 s first step and no step got faster (CPU)
+  # tried and left out: cutting the idle hand's "none" crops (half of all) to the other classes' count saved
+  # 17 of the 68 steps but left the hand stream near chance (fused 34.7 %, hands 27.8 %, 3 seeds)
 depth:
   weights: null             # null = the shipped weights/depth
 data:

@@ -88,7 +88,8 @@ def compile_for_fit(model, optimizer, loss, metrics=None, **compile_kwargs):
     ```
     """
     model.compile(optimizer=optimizer, loss=loss, metrics=resolve_metrics(metrics, loss), **compile_kwargs)
-    optimizer.build(model.trainable_variables)
+    if not optimizer.built:  # a resumed run's optimizer comes built, with its checkpoint's state
+        optimizer.build(model.trainable_variables)
     return model
 
 
