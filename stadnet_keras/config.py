@@ -636,11 +636,11 @@ def load_config(name_or_path="demo", overrides=None) -> StaDNetConfig:
     if name_or_path is None:
         return config_from_dict(apply_overrides({}, overrides))
     path = preset_path(name_or_path)
+    from stadnet_keras.io import read_text_file
+
+    text = read_text_file(path, "config")  # one line naming the line and byte that is not UTF-8
     try:
-        mapping = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except UnicodeDecodeError as error:
-        raise ValueError(f"{path}: the config is not UTF-8 text (byte {error.start} is 0x{error.object[error.start]:02x}). "
-                         f"Received: {path.name}") from None
+        mapping = yaml.safe_load(text) or {}
     except yaml.YAMLError as error:
         raise ValueError(f"{path}: not valid YAML ({error}). Received: {path.name}") from None
     if not isinstance(mapping, dict):

@@ -39,7 +39,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from stadnet_keras.data.records import VideoRecord, check_unique, read_text_file, top_classes_subset
+from stadnet_keras.data.records import VideoRecord, check_unique, top_classes_subset
+from stadnet_keras.io import read_text_file
 
 NUM_CLASSES = 249
 #: Class names of IsoGD: the official labels as strings, index = 0-based label.

@@ -51,9 +51,8 @@ from stadnet_keras.data.records import (
     VideoRecord,
     assign_splits,
     check_unique,
-    read_text_file,
 )
-from stadnet_keras.io import atomic_write_text
+from stadnet_keras.io import atomic_write_text, read_text_file
 
 COLUMNS = ("video", "label", "split", "subject", "pose_dir")
 REQUIRED = ("video", "label")

@@ -101,38 +101,6 @@ class VideoRecord:
 
 
 # --------------------------------------------------------------------------- label helpers
-def read_text_file(path, what: str = "text file", encoding: str = "utf-8-sig") -> str:
-    """The text of a list, manifest or class file, decoded as UTF-8 (a leading BOM is dropped).
-
-    Args:
-        path: the file.
-        what: what it is, for the messages (``"manifest"``, ``"IsoGD list file"``).
-        encoding: ``"utf-8-sig"`` (default) or another codec.
-
-    Returns:
-        The whole text.
-
-    Raises:
-        ValueError: one line naming the file, the line and byte that is not UTF-8
-            (Python's own message names neither the file nor the line).
-
-    Example:
-    >>> read_text_file("manifest.csv", "manifest")  # doctest: +SKIP
-    'video,label\nclips/wave_01.mp4,wave\n'
-    """
-    path = Path(path)
-    data = path.read_bytes()
-    try:
-        return data.decode(encoding)
-    except UnicodeDecodeError as error:
-        line = data.count(b"\n", 0, error.start) + 1
-        column = error.start - (data.rfind(b"\n", 0, error.start) + 1) + 1
-        raise ValueError(
-            f"{path}:{line}: this {what} is not UTF-8 text (byte 0x{data[error.start]:02x} at column {column}); save it "
-            f"as UTF-8 (e.g. `iconv -f latin1 -t utf-8`). Received: {error.reason} at byte {error.start}"
-        ) from None
-
-
 def class_counts(labels, num_classes: int | None = None) -> np.ndarray:
     """Number of samples of each class (labels ``< 0`` ignored)."""
     labels = np.asarray(labels, dtype=np.int64)

@@ -102,4 +102,4 @@ def test_a_config_file_that_is_not_utf8_is_named(tmp_path, capsys):
     path.write_bytes("name: café\n".encode("latin-1"))
     assert stadnet_main(["train", "--config", str(path), "--run", str(tmp_path / "run")]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and f"{path}: the config is not UTF-8 text (byte 9 is 0xe9)" in error[0], error
+    assert len(error) == 1 and f"{path}:1: this config is not UTF-8 text (byte 0xe9 at column 10)" in error[0], error
