@@ -33,6 +33,8 @@ from typing import Any, Optional, Union
 
 import yaml
 
+from stadnet_keras.io import read_text_file
+
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 PRESETS = ("chalearn", "praxis", "demo")
 STRATEGIES = ("default", "mirrored", "multi_worker")
@@ -636,8 +638,6 @@ def load_config(name_or_path="demo", overrides=None) -> StaDNetConfig:
     if name_or_path is None:
         return config_from_dict(apply_overrides({}, overrides))
     path = preset_path(name_or_path)
-    from stadnet_keras.io import read_text_file
-
     text = read_text_file(path, "config")  # one line naming the line and byte that is not UTF-8
     try:
         mapping = yaml.safe_load(text) or {}

@@ -327,10 +327,9 @@ def fit_phases(
                 optimizer = resume_optimizer
             else:
                 optimizer = optimizer_factory(phase)
-            # a dict of per-output metrics (the three-output full model) is passed as is
-            compile_metrics = dict(metrics) if isinstance(metrics, dict) else list(metrics)
-            # optimizer and metric variables built up front, so fit traces its train step once
-            compile_for_fit(model, optimizer, loss, compile_metrics, **dict(compile_kwargs or {}))
+            # optimizer and metric variables built up front, so fit traces its train step once; a dict of
+            # per-output metrics (the three-output full model) keeps its outputs (resolve_metrics copies it)
+            compile_for_fit(model, optimizer, loss, metrics, **dict(compile_kwargs or {}))
         resume_optimizer = None
         unlock = PhaseUnlock(name, end_epoch=end, start_epoch=start)
         for callback in callbacks:

@@ -493,18 +493,14 @@ def recalibrate_batch_norm(model, batches, max_batches: int = 50) -> int:
     layers = _batch_norm_layers(model)
     if not layers:
         return 0
-    momenta = [layer.momentum for layer in layers]
     used = 0
-    try:
+    with override_batch_norm_momentum(model, None):  # restores every layer's momentum afterwards
         for index in range(min(len(batches), int(max_batches))):
             images = batches[index][0]
             for layer in layers:
                 layer.momentum = used / (used + 1.0)
             model(images, training=True)
             used += 1
-    finally:
-        for layer, momentum in zip(layers, momenta):
-            layer.momentum = momentum
     return used
 
 
@@ -627,7 +623,6 @@ def train_static_detector(
     if not 0.0 <= float(validation_split) < 1.0:
         raise ValueError(f"`validation_split` must be in [0, 1). Received: validation_split={validation_split}")
     source = open_source(data)
-    optimizing = contextlib.ExitStack()  # holds the graph-optimizer setting until the evaluation is done
     try:
         rng = np.random.default_rng(seed)
         train_indices, valid_indices = source.split(float(validation_split), rng)
@@ -674,25 +669,24 @@ def train_static_detector(
                   f"{len(source.class_names)} classes, {int(detector.input_size)} px, weights {weights or 'none'}; "
                   f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step{'' if len(train_data) == 1 else 's'}",
                   flush=True)
-        if not graph_optimizer:  # for the train and predict steps
-            optimizing.enter_context(without_graph_optimizer())
-        with override_batch_norm_momentum(detector, batch_norm_momentum):
-            history = classifier.fit(train_data, validation_data=valid_data, epochs=int(epochs), verbose=verbose)
-        if bn_recalibration_batches:
-            # the same crops as `bn_recalibration_batches` training batches, in calls of at least
-            # RECALIBRATION_BATCH crops: the pass runs eagerly, where each call costs ~0.45 s of overhead
-            # besides ~4 ms per 75-px crop (20 calls of 32 took 13 s, 5 of 128 take 5 s)
-            per_call = max(int(batch_size), RECALIBRATION_BATCH)
-            recalibrate_batch_norm(
-                detector,
-                dataset_class(source, train_indices, per_call, detector.input_size, None, shuffle=True, seed=seed + 1),
-                math.ceil(int(bn_recalibration_batches) * int(batch_size) / per_call),
-            )
+        # graph_optimizer=False: grappler off for the train and predict steps
+        with contextlib.nullcontext() if graph_optimizer else without_graph_optimizer():
+            with override_batch_norm_momentum(detector, batch_norm_momentum):
+                history = classifier.fit(train_data, validation_data=valid_data, epochs=int(epochs), verbose=verbose)
+            if bn_recalibration_batches:
+                # the same crops as `bn_recalibration_batches` training batches, in calls of at least
+                # RECALIBRATION_BATCH crops: the pass runs eagerly, where each call costs ~0.45 s of overhead
+                # besides ~4 ms per 75-px crop (20 calls of 32 took 13 s, 5 of 128 take 5 s)
+                per_call = max(int(batch_size), RECALIBRATION_BATCH)
+                recalibrate_batch_norm(
+                    detector,
+                    dataset_class(source, train_indices, per_call, detector.input_size, None, shuffle=True, seed=seed + 1),
+                    math.ceil(int(bn_recalibration_batches) * int(batch_size) / per_call),
+                )
 
-        evaluated_on = "validation" if len(valid_indices) else "train"
-        eval_indices = valid_strided if len(valid_strided) else valid_indices if len(valid_indices) else train_indices
-        eval_data = dataset_class(source, eval_indices, batch_size, detector.input_size, full_batches="pad")
-        with optimizing:
+            evaluated_on = "validation" if len(valid_indices) else "train"
+            eval_indices = valid_strided if len(valid_strided) else valid_indices if len(valid_indices) else train_indices
+            eval_data = dataset_class(source, eval_indices, batch_size, detector.input_size, full_batches="pad")
             probabilities = classifier.predict(eval_data, verbose=0)[: len(eval_indices)]
         true_labels = source.labels[eval_indices]
         predicted = probabilities.argmax(axis=-1)
@@ -748,6 +742,5 @@ def train_static_detector(
             detector.save(temporary)
         return metrics
     finally:
-        optimizing.close()
         if hasattr(source, "close"):
             source.close()
