@@ -28,6 +28,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from stadnet_keras.meters import timing_stats
+
 #: The paper's reported time and its hardware (Section "Training" and "Results").
 PAPER_TIMING_MS = 57.17
 PAPER_DEVICE = "2x NVIDIA GeForce GTX 1080, Intel Core i7-6800K"
@@ -64,15 +66,18 @@ class TimingResult:
 
     @classmethod
     def from_times(cls, method, times_seconds, warmup, num_videos, device) -> "TimingResult":
-        times_ms = np.asarray(times_seconds, dtype=np.float64) * 1000.0
+        times_ms = np.asarray(times_seconds, dtype=np.float64).reshape(-1) * 1000.0
+        stats = timing_stats(times_ms, percentiles=(10, 90))
+        if not stats["count"]:
+            raise ValueError(f"TimingResult: {method} needs at least one timed call. Received: no times")
         return cls(
             method=method,
-            median_ms=float(np.median(times_ms)),
-            mean_ms=float(np.mean(times_ms)),
-            p10_ms=float(np.percentile(times_ms, 10)),
-            p90_ms=float(np.percentile(times_ms, 90)),
-            min_ms=float(np.min(times_ms)),
-            repeats=int(times_ms.size),
+            median_ms=stats["median"],
+            mean_ms=stats["mean"],
+            p10_ms=stats["p10"],
+            p90_ms=stats["p90"],
+            min_ms=stats["min"],
+            repeats=stats["count"],
             warmup=int(warmup),
             num_videos=int(num_videos),
             device=str(device),

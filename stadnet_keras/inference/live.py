@@ -75,6 +75,7 @@ from stadnet_keras.hands import (
     DEFAULT_DEPTH, REFERENCE_HEIGHT, SIDES, box_sides, crop_hands, hand_locations,
 )
 from stadnet_keras.inference.results import FrameResult, GestureEvent, static_entry, top_k_entries
+from stadnet_keras.meters import stats_line, timing_stats
 from stadnet_keras.pose.descriptors import dynamic_features, normalise_joints, upper_body
 from stadnet_keras.pose.filter import PoseStreamFilter
 from stadnet_keras.spotting import MotionSpotter, Segment, SpottingConfig, motion_energy
@@ -83,20 +84,6 @@ _DEPTH_KEYS = ("neck", "left", "right")
 #: frames on each side a row of ``x_dyn`` reads (accelerations use ``k ± 2``)
 _FEATURE_REACH = 2
 logger = logging.getLogger(__name__)
-
-
-def latency_stats(values) -> dict:
-    """``{"median", "p95", "mean", "count"}`` of a list of timings (``None`` when empty): the latency summary's entries.
-
-    Example:
-    >>> latency_stats([1.0, 2.0, 3.0])["median"]
-    2.0
-    """
-    if not len(values):
-        return {"median": None, "p95": None, "mean": None, "count": 0}
-    array = np.asarray(values, np.float64)
-    return {"median": float(np.median(array)), "p95": float(np.percentile(array, 95)),
-            "mean": float(array.mean()), "count": int(array.size)}
 
 
 def scale_spotting(config: SpottingConfig, fps: float, reference_fps: float = 10.0) -> SpottingConfig:
@@ -647,14 +634,14 @@ class StreamRecognizer:
             "fps": self.fps,
             "frames": int(self._filtered),
             "gestures": len(self.events),
-            "frame_ms": latency_stats(self.frame_times_ms),
-            "pose_ms": latency_stats(self.pose_times_ms),
-            "cnn_ms": latency_stats(self.cnn_times_ms),
-            "head_ms": latency_stats(self.head_times_ms),
-            "step_ms": latency_stats(self.step_times_ms),
-            "report_delay_frames": latency_stats([event.delay_frames for event in self.events]),
-            "report_delay_ms": latency_stats([event.delay_ms for event in self.events]),
-            "wall_delay_ms": latency_stats([event.wall_delay_ms for event in self.events]),
+            "frame_ms": timing_stats(self.frame_times_ms),
+            "pose_ms": timing_stats(self.pose_times_ms),
+            "cnn_ms": timing_stats(self.cnn_times_ms),
+            "head_ms": timing_stats(self.head_times_ms),
+            "step_ms": timing_stats(self.step_times_ms),
+            "report_delay_frames": timing_stats([event.delay_frames for event in self.events]),
+            "report_delay_ms": timing_stats([event.delay_ms for event in self.events]),
+            "wall_delay_ms": timing_stats([event.wall_delay_ms for event in self.events]),
         }
 
     def format_latency(self) -> str:
@@ -662,10 +649,7 @@ class StreamRecognizer:
         summary = self.latency_summary()
 
         def line(name, key, unit="ms"):
-            stats = summary[key]
-            if not stats["count"]:
-                return f"  {name:24s} -"
-            return f"  {name:24s} median {stats['median']:8.1f} {unit}   p95 {stats['p95']:8.1f} {unit}   (n={stats['count']})"
+            return stats_line(name, summary[key], unit)
 
         return "\n".join([
             f"latency: {summary['frames']} frames at {summary['fps']:g} fps, {summary['gestures']} gestures",

@@ -78,7 +78,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from stadnet_keras.inference.live import latency_stats
+from stadnet_keras.meters import RateMeter, stats_line, timing_stats
 
 #: Seconds a blocked queue operation waits before looking at the stop flags again.
 POLL_S = 0.05
@@ -86,13 +86,6 @@ POLL_S = 0.05
 JOIN_TIMEOUT_S = 10.0
 
 _END = object()
-
-
-def _rate(times) -> float | None:
-    """Events per second between the first and the last of ``times`` (None with fewer than two)."""
-    if len(times) < 2 or times[-1] <= times[0]:
-        return None
-    return (len(times) - 1) / (times[-1] - times[0])
 
 
 class StageError(RuntimeError):
@@ -202,7 +195,7 @@ class PipelinedStream:
         self._finished = False
         self._next_index = 0  # source index of the next frame read
         self._pushed = 0
-        self._read_times, self._push_done_times = [], []
+        self._read_meter, self._push_meter = RateMeter(), RateMeter()  # fps in / out over the whole stream
         self._captured, self._source_index = [], []
         self._end_to_end_ms, self._pipeline_ms, self._gesture_ms = [], [], []
         self._pose_ms, self._push_ms = [], []
@@ -364,7 +357,7 @@ class PipelinedStream:
                 self._abort.wait(due - now)
             now = due  # a camera captures on time; a frame read late waited in its buffer
         self._next_index += 1
-        self._read_times.append(now)
+        self._read_meter.tick(at=now)
         return _Frame(index, now, rgb, person), started
 
     def _read(self) -> None:
@@ -437,7 +430,7 @@ class PipelinedStream:
         self._source_index.append(item.index)
         self._pushed += 1
         self._pipeline_ms.append(1000.0 * (done - item.captured))
-        self._push_done_times.append(done)
+        self._push_meter.tick(at=done)
         self._record(outputs, done)
         return outputs
 
@@ -536,18 +529,18 @@ class PipelinedStream:
             "queue_size": self.queue_size,
             "drop": self.drop,
             "realtime_fps": self.realtime_fps,
-            "frames_read": len(self._read_times),
+            "frames_read": self._read_meter.count,
             "frames_pushed": int(self._pushed),
             "frames_dropped": self.frames_dropped,
             "dropped_before_pose": int(self._dropped["pose"]),
             "dropped_before_recognition": int(self._dropped["recognition"]),
-            "fps_in": _rate(self._read_times),
-            "fps_out": _rate(self._push_done_times),
-            "end_to_end_ms": latency_stats(self._end_to_end_ms),
-            "pipeline_delay_ms": latency_stats(self._pipeline_ms),
-            "gesture_delay_ms": latency_stats(self._gesture_ms),
-            "pose_ms": latency_stats(self._pose_ms),
-            "push_ms": latency_stats(self._push_ms),
+            "fps_in": self._read_meter.rate(),
+            "fps_out": self._push_meter.rate(),
+            "end_to_end_ms": timing_stats(self._end_to_end_ms),
+            "pipeline_delay_ms": timing_stats(self._pipeline_ms),
+            "gesture_delay_ms": timing_stats(self._gesture_ms),
+            "pose_ms": timing_stats(self._pose_ms),
+            "push_ms": timing_stats(self._push_ms),
             "wall_s": float(wall_s),
             "cpu_s": float(cpu_s),
             "cores_used": float(cpu_s / wall_s) if wall_s > 0 else None,
@@ -564,10 +557,7 @@ class PipelinedStream:
         figures = self.pipeline_summary()
 
         def line(name, key):
-            stats = figures[key]
-            if not stats["count"]:
-                return f"  {name:24s} -"
-            return f"  {name:24s} median {stats['median']:8.1f} ms   p95 {stats['p95']:8.1f} ms   (n={stats['count']})"
+            return stats_line(name, figures[key])
 
         def rate(value):
             return "-" if value is None else f"{value:.1f}"
