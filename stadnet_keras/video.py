@@ -1,7 +1,9 @@
-"""Video decoding and writing with OpenCV (no Keras import).
+"""Video decoding (files and cameras) and writing with OpenCV (no Keras import).
 
 Frames are ``uint8`` RGB arrays of shape ``(H, W, 3)``; a whole video is ``(T, H, W, 3)``.
-Every error names the file and, where it applies, the frame.
+Every error names the file and, where it applies, the frame. A file or a camera is
+opened and read through :class:`VideoSource` (:func:`iter_frames` and :func:`video_info`
+use it), frames are written through :class:`VideoWriter`.
 """
 
 from __future__ import annotations
@@ -34,51 +36,141 @@ def _cv2():
     return cv2
 
 
-def _open(path):
+@contextlib.contextmanager
+def _opencv_log_silenced():
+    """Silence OpenCV's own log for the block (a camera that cannot open prints several lines)."""
     cv2 = _cv2()
-    path = str(path)
-    if not os.path.exists(path):
-        raise ValueError(f"{path}: video file not found. Received: a path that does not exist")
-    capture = cv2.VideoCapture(path)
-    if not capture.isOpened():
+    previous = cv2.setLogLevel(0)  # 0 = silent; returns the previous level
+    try:
+        yield
+    finally:
+        cv2.setLogLevel(previous)
+
+
+def open_capture(source, allow_camera: bool = False):
+    """``(capture, is_camera, name)``: an opened ``cv2.VideoCapture`` of a video file or a camera.
+
+    Args:
+        source: a video file, or (with ``allow_camera``) a camera index such as ``0``.
+        allow_camera: a source made of digits is a camera index (OpenCV's own log is
+            silenced while it opens: a missing camera prints several lines).
+
+    Raises:
+        ValueError: a missing file, or a file / camera OpenCV cannot open (one line).
+    """
+    cv2 = _cv2()
+    text = str(source).strip() if allow_camera else str(source)
+    is_camera = allow_camera and text.isdigit()
+    hint = " (give a camera index like 0, or a video file)" if allow_camera else ""
+    if not is_camera and not os.path.exists(text):
+        raise ValueError(f"{text}: video file not found{hint}. Received: a path that does not exist")
+    with _opencv_log_silenced() if allow_camera else contextlib.nullcontext():
+        capture = cv2.VideoCapture(int(text)) if is_camera else cv2.VideoCapture(text)
+        opened = capture.isOpened()
+    if not opened:
         capture.release()
-        raise ValueError(f"{path}: OpenCV cannot open this video. Received: an unreadable or unsupported file")
-    return capture
+        if is_camera:
+            raise ValueError(f"camera {text}: OpenCV cannot open this camera index. "
+                             "Received: a camera index that cannot be opened")
+        raise ValueError(f"{text}: OpenCV cannot open this video. Received: an unreadable or unsupported file")
+    return capture, is_camera, (f"camera {text}" if is_camera else text)
+
+
+class VideoSource:
+    """A video file or a camera, read one RGB frame at a time (the one way the package opens either).
+
+    Args:
+        source: a video file, or (with ``allow_camera``) a camera index such as ``0``.
+        allow_camera: accept camera indices (``stadnet stream --source 0``).
+        default_fps: the frame rate when the source reports none (or an implausible one).
+
+    Attributes:
+        is_camera, name: whether it is a camera; ``"camera 0"`` or the file's path.
+        fps, width, height: as OpenCV reports them (``fps``: ``default_fps`` when unknown).
+        frame_count: the container's frame count (``None`` when it reports none, a camera).
+
+    Example:
+    >>> with VideoSource("clip.avi") as video:   # doctest: +SKIP
+    ...     first = video.first_frame()
+    ...     for rgb in video.frames(max_frames=100):   # starts with `first`
+    ...         ...
+    """
+
+    def __init__(self, source, allow_camera: bool = False, default_fps: float = 30.0):
+        cv2 = _cv2()
+        self.capture, self.is_camera, self.name = open_capture(source, allow_camera)
+        fps = float(self.capture.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.fps = fps if np.isfinite(fps) and 0 < fps <= 1000 else float(default_fps)
+        self.width = int(self.capture.get(cv2.CAP_PROP_FRAME_WIDTH))
+        self.height = int(self.capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        self._reported_count = int(self.capture.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        self.frame_count = self._reported_count if self._reported_count > 0 and not self.is_camera else None
+        self._first = None
+
+    def info(self) -> VideoInfo:
+        """The :class:`VideoInfo` of the source (the frame count as the container reports it)."""
+        return VideoInfo(path=self.name, fps=self.fps, width=self.width, height=self.height,
+                         frame_count=self._reported_count)
+
+    def expected_frames(self, max_frames: int | None = None) -> int | None:
+        """Frames :meth:`frames` will give: the frame count capped by ``max_frames`` (``None`` when unknown)."""
+        if self.frame_count is None:
+            return max_frames
+        return min(self.frame_count, max_frames) if max_frames else self.frame_count
+
+    def read(self) -> np.ndarray | None:
+        """The next RGB frame, or None at the end."""
+        if self._first is not None:
+            frame, self._first = self._first, None
+            return frame
+        cv2 = _cv2()
+        ok, frame = self.capture.read()
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB) if ok else None
+
+    def first_frame(self) -> np.ndarray:
+        """The first frame, read now and given again as the first of :meth:`frames` / :meth:`read`.
+
+        Raises:
+            ValueError: the source gives no frame at all.
+        """
+        if self._first is None:
+            frame = self.read()
+            if frame is None:
+                raise ValueError(f"{self.name}: no frame could be read. Received: an empty stream")
+            self._first = frame
+        return self._first
+
+    def frames(self, max_frames: int | None = None) -> Iterator[np.ndarray]:
+        """Yield the RGB frames one at a time (constant memory), at most ``max_frames``."""
+        count = 0
+        while max_frames is None or count < max_frames:
+            frame = self.read()
+            if frame is None:
+                return
+            count += 1
+            yield frame
+
+    def close(self) -> None:
+        """Release the capture (idempotent)."""
+        self.capture.release()
+
+    def __enter__(self) -> "VideoSource":
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
 
 def video_info(path, default_fps: float = 30.0) -> VideoInfo:
     """Frame rate, size and (container-reported) frame count of a video file."""
-    cv2 = _cv2()
-    capture = _open(path)
-    try:
-        fps = float(capture.get(cv2.CAP_PROP_FPS) or 0.0)
-        if not np.isfinite(fps) or fps <= 0 or fps > 1000:
-            fps = default_fps
-        return VideoInfo(
-            path=str(path),
-            fps=fps,
-            width=int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)),
-            height=int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT)),
-            frame_count=int(capture.get(cv2.CAP_PROP_FRAME_COUNT)),
-        )
-    finally:
-        capture.release()
+    with VideoSource(path, default_fps=default_fps) as video:
+        return video.info()
 
 
 def iter_frames(path, max_frames: int | None = None) -> Iterator[np.ndarray]:
-    """Yield the RGB frames of a video one at a time (constant memory)."""
-    cv2 = _cv2()
-    capture = _open(path)
-    try:
-        count = 0
-        while max_frames is None or count < max_frames:
-            ok, frame = capture.read()
-            if not ok:
-                break
-            count += 1
-            yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-    finally:
-        capture.release()
+    """Yield the RGB frames of a video file one at a time (constant memory)."""
+    with VideoSource(path) as video:
+        yield from video.frames(max_frames)
 
 
 def read_video(path, max_frames: int | None = None, min_frames: int = 1) -> tuple[np.ndarray, VideoInfo]:
