@@ -15,11 +15,7 @@ import argparse
 from pathlib import Path
 
 from stadnet_keras.config import PRESETS
-
-#: ``--progress`` of the commands that run Keras ``fit`` (``train-static``, ``train``) -> Keras
-#: verbosity (``auto``: a bar per batch in a terminal, one line per epoch otherwise); the
-#: same table as :data:`stadnet_keras.training.progress.PROGRESS_CHOICES`, which needs Keras
-PROGRESS_CHOICES = {"auto": "auto", "bar": 1, "epoch": 2, "none": 0}
+from stadnet_keras.progress import PROGRESS_CHOICES  # ``--progress`` -> Keras verbosity (train-static, train)
 
 
 def add_progress_option(parser: argparse.ArgumentParser, config_key: str | None = None) -> None:

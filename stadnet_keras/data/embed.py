@@ -293,9 +293,8 @@ def embed_features(
 def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, overwrite, stop_after, samples_per_chunk,
                   progress, static_class_names, detector_label, detector_fingerprint, restart):
     """:func:`embed_features` once ``out_path``'s lock is held."""
-    from tqdm.auto import tqdm
-
     from stadnet_keras.io import remove_leftover_temporaries
+    from stadnet_keras.progress import progress_bar
 
     remove_leftover_temporaries(out_path)
     if out_path.exists() and not overwrite:
@@ -341,7 +340,7 @@ def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, ove
         chunk = int(samples_per_chunk or max(1, math.ceil(2 * batch_size / steps)))
         done = start_done = writer.done
         try:
-            bar = tqdm(total=count, initial=done, unit="video", desc="embed", disable=not progress)
+            bar = progress_bar(total=count, initial=done, unit="video", desc="embed", enabled=progress)
             while done < count and (stop_after is None or done - start_done < stop_after):
                 end = min(count, done + chunk)
                 block, embedded, absent = _embed_block(detector, source, done, end, steps, size, batch_size)

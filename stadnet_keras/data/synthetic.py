@@ -65,6 +65,7 @@ import numpy as np
 from stadnet_keras.data.records import STATIC_CLASS_NAMES, VideoRecord
 from stadnet_keras.pose.keypoints import L_ELBOW, L_SHOULDER, L_WRIST, NECK, NOSE, NUM_BODY_JOINTS, NUM_HAND_JOINTS, R_ELBOW, R_SHOULDER, R_WRIST, PoseSequence
 from stadnet_keras.io import atomic_write_text
+from stadnet_keras.progress import progress_bar
 from stadnet_keras.pose.openpose import write_openpose_dir
 
 TRAJECTORIES = ("circle", "swipe", "raise", "wave", "diagonal")
@@ -610,11 +611,7 @@ def write_synthetic_dataset(
         order = np.random.default_rng([seed, split_index, 7]).permutation(len(items))
         for number, position in enumerate(order, start=1):
             plan.append((split, split_index, number, items[position][0]))
-    iterator = plan
-    if progress:
-        from tqdm import tqdm
-
-        iterator = tqdm(plan, unit="video", desc="synth")
+    iterator = progress_bar(plan, unit="video", desc="synth", enabled=progress)
     records, list_lines = [], {"train": [], "valid": [], "test": []}
     total_frames = 0
     for split, split_index, number, label in iterator:

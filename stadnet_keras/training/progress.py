@@ -1,54 +1,24 @@
 """What a person watching a training run sees: Keras verbosity and phase headings.
 
-- :func:`keras_verbosity` turns ``"auto"`` into Keras' ``fit(verbose=...)``: a per-batch
-  progress bar (1) when standard output is a terminal, one line per epoch (2) when it is
-  a file or a pipe (a log stays readable), ``0`` for silence.
+- :func:`keras_verbosity` (from :mod:`stadnet_keras.progress`, the one home of progress
+  output) turns ``"auto"`` into Keras' ``fit(verbose=...)``: a per-batch progress bar (1)
+  when standard output is a terminal, one line per epoch (2) when it is a file or a pipe
+  (a log stays readable), ``0`` for silence.
 - :class:`PhaseHeadings` prints one line when each stage of a schedule starts: its name,
   its place in the schedule, its epochs on the global counter and what is trainable.
 
 Example:
 ```python
-from stadnet_keras.training.progress import keras_verbosity
+from stadnet_keras.progress import keras_verbosity
 model.fit(data, epochs=4, verbose=keras_verbosity("auto"))
 ```
 """
 
 from __future__ import annotations
 
-import sys
-
 import keras
 
-#: the ``--progress`` choices of ``stadnet train-static`` and ``stadnet train``, and their Keras verbosity
-PROGRESS_CHOICES = {"auto": "auto", "bar": 1, "epoch": 2, "none": 0}
-
-
-def keras_verbosity(value="auto", stream=None) -> int:
-    """Keras ``fit`` verbosity of ``value``.
-
-    Args:
-        value: ``"auto"`` (1 in a terminal, else 2), a ``--progress`` name (``bar``,
-            ``epoch``, ``none``) or a Keras verbosity 0, 1 or 2.
-        stream: the stream Keras writes to (default ``sys.stdout``).
-
-    Returns:
-        0, 1 or 2.
-
-    Raises:
-        ValueError: any other value.
-
-    Example:
-    >>> keras_verbosity("epoch"), keras_verbosity(0)
-    (2, 0)
-    """
-    value = PROGRESS_CHOICES.get(value, value) if isinstance(value, str) else value
-    if value == "auto":
-        stream = sys.stdout if stream is None else stream
-        return 1 if getattr(stream, "isatty", lambda: False)() else 2
-    if isinstance(value, bool) or value not in (0, 1, 2):
-        raise ValueError(f"progress must be auto, bar, epoch, none or a Keras verbosity 0, 1, 2. Received: {value!r}")
-    return int(value)
-
+from stadnet_keras.progress import PROGRESS_CHOICES, keras_verbosity
 
 def phase_heading(name: str, index: int, bounds, trainable=None) -> str:
     """One line announcing stage ``index`` of ``bounds`` (``[(name, start, end), ...]``, end exclusive).
@@ -92,3 +62,6 @@ class PhaseHeadings(keras.callbacks.Callback):
         index = self.names.index(self.phase)
         trainable = self.describe(self.model, self.phase) if self.describe is not None else None
         self.log(phase_heading(self.phase, index, self.bounds, trainable))
+
+
+__all__ = ["PROGRESS_CHOICES", "PhaseHeadings", "keras_verbosity", "phase_heading"]

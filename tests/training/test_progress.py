@@ -1,25 +1,8 @@
-"""What a person watching training sees: Keras verbosity by terminal, stage headings."""
+"""What a person watching training sees: stage headings (Keras verbosity: tests/test_progress.py)."""
 
-import io
-
-import pytest
-
-from stadnet_keras.training.progress import PhaseHeadings, keras_verbosity, phase_heading
-
-
-class _Terminal(io.StringIO):
-    def isatty(self):
-        return True
-
-
-def test_auto_is_a_bar_in_a_terminal_and_one_line_per_epoch_in_a_log():
-    assert keras_verbosity("auto", _Terminal()) == 1
-    assert keras_verbosity("auto", io.StringIO()) == 2
-    assert [keras_verbosity(name) for name in ("bar", "epoch", "none")] == [1, 2, 0]
-    assert [keras_verbosity(level) for level in (0, 1, 2)] == [0, 1, 2]
-    for bad in ("loud", 3, True):
-        with pytest.raises(ValueError, match="Received"):
-            keras_verbosity(bad)
+from stadnet_keras.progress import PROGRESS_CHOICES, keras_verbosity
+from stadnet_keras.training.progress import PhaseHeadings, phase_heading
+from stadnet_keras.training import progress as training_progress
 
 
 def test_headings_number_the_stages_that_have_epochs():
@@ -35,3 +18,7 @@ def test_headings_number_the_stages_that_have_epochs():
         "== stage 3/3 all: epochs 24-48 of 48 (25 epochs); trainable: nothing",
     ]
     assert phase_heading("all", 0, [("all", 0, 300)]) == "== stage 1/1 all: epochs 1-300 of 300 (300 epochs)"
+
+
+def test_training_reads_the_one_progress_table():
+    assert training_progress.PROGRESS_CHOICES is PROGRESS_CHOICES and training_progress.keras_verbosity is keras_verbosity
