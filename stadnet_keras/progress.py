@@ -6,7 +6,9 @@
   per epoch (2) in a file or a pipe, ``0`` for silence;
 - :func:`progress_bar`: a bar of counted work (videos prepared, embedded, synthesised)
   on standard error, resumable (``initial``), off when asked; in a terminal it is tqdm's
-  bar rewritten in place, in a log one full line every ``log_interval`` seconds.
+  bar rewritten in place, in a log one full line every ``log_interval`` seconds;
+- :class:`FrameCounter`: ``stadnet stream``'s ``frame 120/900 (13 %), 14.2 fps`` line,
+  with the rate of the last frames (:class:`stadnet_keras.meters.RateMeter`).
 
 Example:
 ```python
@@ -21,7 +23,9 @@ with progress_bar(total=len(videos), initial=done, unit="video", desc="embed", e
 from __future__ import annotations
 
 import sys
-from typing import Iterable
+from typing import Callable, Iterable
+
+from stadnet_keras.meters import RateMeter
 
 #: ``--progress`` of the commands that run Keras ``fit`` -> Keras verbosity (``auto``: a bar
 #: per batch in a terminal, one line per epoch otherwise)
@@ -114,4 +118,75 @@ def progress_bar(iterable: Iterable | None = None, total: int | None = None, ini
                 mininterval=0.1 if terminal else float(log_interval))
 
 
-__all__ = ["PROGRESS_CHOICES", "is_terminal", "keras_verbosity", "progress_bar"]
+class FrameCounter:
+    """``stream: frame 120/900 (13 %), 14.2 fps`` on stderr while frames are processed.
+
+    In a terminal the line is rewritten in place at most every ``interval`` seconds (and
+    cleared before other output, :meth:`clear`); in a log a full line is written every
+    ``log_interval`` seconds. The rate is that of the last ``window`` frames.
+
+    Args:
+        total: frames in the file (``None`` or 0: unknown, e.g. a camera).
+        stream: where the line goes (default ``sys.stderr``).
+        interval, log_interval: seconds between updates in a terminal / in a log.
+        window: frames the current rate is measured over.
+        clock: time source (``time.perf_counter``).
+        desc: the line's label.
+    """
+
+    def __init__(self, total=None, stream=None, interval: float = 0.5, log_interval: float = 10.0, window: int = 30,
+                 clock: Callable[[], float] | None = None, desc: str = "stream"):
+        self.total = int(total) if total and total > 0 else None
+        self.stream = stream if stream is not None else sys.stderr
+        self.terminal = is_terminal(self.stream)
+        self.interval = interval if self.terminal else log_interval
+        self.meter = RateMeter(window=max(2, int(window)), clock=clock)
+        self.clock = self.meter.clock
+        self.desc = desc
+        self.frames = 0
+        self.shown_at = None
+        self.on_screen = False
+
+    def fps(self) -> float:
+        """Frames per second over the last ``window`` frames (0 before two frames)."""
+        return self.meter.rate() or 0.0
+
+    def text(self) -> str:
+        where = f"frame {self.frames}" + (f"/{self.total} ({100 * self.frames / self.total:.0f} %)" if self.total else "")
+        return f"{self.desc}: {where}, {self.fps():.1f} fps"
+
+    def update(self, frames: int = 1) -> None:
+        """Count ``frames`` processed frames; show the line when it is due."""
+        now = self.clock()
+        self.meter.tick(frames, at=now)
+        self.frames += int(frames)
+        if self.shown_at is None:
+            self.shown_at = now
+        elif now - self.shown_at >= self.interval:
+            self.show(now)
+
+    def show(self, now=None) -> None:
+        self.shown_at = self.clock() if now is None else now
+        if self.terminal:
+            self.stream.write("\r\033[K" + self.text())
+            self.on_screen = True
+        else:
+            self.stream.write(self.text() + "\n")
+        self.stream.flush()
+
+    def clear(self) -> None:
+        """Erase the terminal line (before printing something else)."""
+        if self.on_screen:
+            self.stream.write("\r\033[K")
+            self.stream.flush()
+            self.on_screen = False
+
+    def close(self) -> None:
+        """The final count, on its own line."""
+        if self.frames:
+            self.clear()
+            self.stream.write(self.text() + " (end)\n")
+            self.stream.flush()
+
+
+__all__ = ["FrameCounter", "PROGRESS_CHOICES", "is_terminal", "keras_verbosity", "progress_bar"]

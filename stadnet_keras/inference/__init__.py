@@ -2,7 +2,9 @@
 
 - :mod:`.offline`: :class:`Recognizer`, whole clips (pose -> :func:`stadnet_keras.clip.video_features`
   -> full StaDNet), and :func:`load_run`, what a training run directory provides.
-- :mod:`.live`: :class:`StreamRecognizer`, a stream of frames with gesture spotting.
+- :mod:`.live`: :class:`StreamRecognizer`, a stream of frames with gesture spotting;
+  :mod:`.pipelined` runs it with the pose stage in its own thread, and :mod:`.stream_outputs`
+  writes what it gives (gesture lines, JSON lines, overlay video, preview window).
 - :mod:`.results`: the records both report (top-k, static entries, frames, gestures).
 """
 

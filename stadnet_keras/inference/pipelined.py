@@ -85,7 +85,22 @@ POLL_S = 0.05
 #: Seconds :meth:`PipelinedStream.close` waits for each thread.
 JOIN_TIMEOUT_S = 10.0
 
+#: ``drop`` choices of :func:`drop_policy`: ``auto`` drops frames from a camera (it cannot wait), never from a file.
+DROP_CHOICES = ("auto", "yes", "no")
+
 _END = object()
+
+
+def drop_policy(choice: str, is_camera: bool) -> bool:
+    """Whether a full queue drops frames (``PipelinedStream(drop=...)``): ``auto`` a camera yes, a file no.
+
+    Example:
+    >>> drop_policy("auto", is_camera=True), drop_policy("auto", is_camera=False), drop_policy("yes", False)
+    (True, False, True)
+    """
+    if choice not in DROP_CHOICES:
+        raise ValueError(f"drop_policy: `choice` must be one of {', '.join(DROP_CHOICES)}. Received: {choice!r}")
+    return is_camera if choice == "auto" else choice == "yes"
 
 
 class StageError(RuntimeError):
@@ -589,4 +604,4 @@ def collect(stream: PipelinedStream) -> tuple[list, list]:
     return results, events
 
 
-__all__ = ["PipelinedStream", "StageError", "StageValueError", "collect", "stage_error"]
+__all__ = ["DROP_CHOICES", "PipelinedStream", "StageError", "StageValueError", "collect", "drop_policy", "stage_error"]

@@ -1,92 +1,13 @@
-"""`stadnet stream`'s frame counter (frame i/N and the current rate, rewritten in a terminal, a line now and
-then in a log) and its pipeline options: pipelined by default with the same records as ``--no-pipeline``,
-``--drop auto``, ``--show`` without a display, ``--queue-size``."""
+"""`stadnet stream` end to end: pipelined by default with the same records as ``--no-pipeline``, ``--drop
+auto``, ``--show`` without a display, ``--queue-size``, ``--realtime`` with drops (the outputs themselves:
+tests/inference/test_stream_outputs.py; the frame counter: tests/test_progress.py)."""
 
-import io
 import json
 
 import pytest
 
-from stadnet_keras.commands.stream import FrameCounter, Preview, display_problem, drop_policy
-
-
-class _Terminal(io.StringIO):
-    def isatty(self):
-        return True
-
-
-class _Clock:
-    def __init__(self):
-        self.now = 0.0
-
-    def __call__(self):
-        return self.now
-
-
-def test_counter_in_a_log_writes_a_line_every_interval_with_the_windowed_rate():
-    clock, log = _Clock(), io.StringIO()
-    counter = FrameCounter(total=100, stream=log, log_interval=10.0, window=11, clock=clock)
-    for frame in range(60):  # 5 frames per second for 12 s
-        clock.now = frame * 0.2
-        counter.update()
-    assert log.getvalue().splitlines() == ["stream: frame 51/100 (51 %), 5.0 fps"]  # first due at 10 s (frame 51)
-    counter.close()
-    assert log.getvalue().splitlines()[-1] == "stream: frame 60/100 (60 %), 5.0 fps (end)"
-
-
-def test_counter_in_a_terminal_rewrites_one_line_and_clears_it_for_other_output():
-    clock, terminal = _Clock(), _Terminal()
-    counter = FrameCounter(total=None, stream=terminal, interval=0.5, window=30, clock=clock)
-    for frame in range(4):  # 2 frames per second, camera: no total
-        clock.now = frame * 0.5
-        counter.update()
-    text = terminal.getvalue()
-    assert "\n" not in text and text.endswith("\r\033[Kstream: frame 4, 2.0 fps")
-    counter.clear()
-    assert terminal.getvalue().endswith("\r\033[K") and not counter.on_screen
-    assert FrameCounter(total=0).total is None and FrameCounter().fps() == 0.0
-
-
-# --------------------------------------------------------------------------- pipeline options (issue 15)
 #: Timing fields of the JSONL records (wall-clock figures, never equal between two runs).
 TIMING_KEYS = {"processing_ms", "delay_ms", "wall_delay_ms"}
-
-
-def test_drop_auto_drops_from_a_camera_and_never_from_a_file():
-    assert [drop_policy(choice, camera) for choice in ("auto", "yes", "no") for camera in (True, False)] == [
-        True, False, True, True, False, False]
-    with pytest.raises(ValueError, match="Received: 'maybe'"):
-        drop_policy("maybe", True)
-
-
-def test_show_without_a_display_is_one_line_and_the_window_is_never_opened_here():
-    def probe():
-        raise AssertionError("no window may be tried without a display")
-
-    assert display_problem({}, "linux", probe) == "no display; --show ignored"
-    assert display_problem({"WAYLAND_DISPLAY": "wayland-0"}, "linux", lambda: None) is None  # Qt 5 build: a GUI
-    assert display_problem({"DISPLAY": ":9"}, "linux", lambda: "cannot connect to :9") == \
-        "no display (cannot connect to :9); --show ignored"
-
-
-def test_an_unreachable_display_is_found_by_a_probe_process_and_this_process_survives(monkeypatch):
-    monkeypatch.setenv("DISPLAY", ":97")  # no X server there: Qt aborts the process that tries it
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    problem = display_problem()
-    assert problem is not None and problem.startswith("no display") and problem.endswith("; --show ignored")
-
-
-def test_preview_writes_the_current_rate_on_a_copy_of_the_frame():
-    import numpy as np
-
-    clock = _Clock()
-    preview = Preview(window=5, clock=clock)
-    frame = np.zeros((60, 200, 3), np.uint8)
-    for step in range(5):  # 4 frames per second
-        clock.now = step * 0.25
-        shown = preview.annotate(frame)
-    assert preview.fps() == 4.0 and not frame.any()
-    assert shown.shape == frame.shape and shown[:30, 100:].any() and not shown[30:].any()  # text top right only
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from stadnet_keras.inference.pipelined import PipelinedStream, StageError, StageValueError, collect
+from stadnet_keras.inference.pipelined import PipelinedStream, StageError, StageValueError, collect, drop_policy
 
 FRAME = np.zeros((8, 8, 3), np.uint8)
 #: Timing fields of the records (wall-clock figures, never equal between two runs).
@@ -251,3 +251,10 @@ def test_bad_arguments_are_one_line_errors():
         PipelinedStream(FakeRecognizer(), realtime_fps=-1)
     with pytest.raises(ValueError, match="not both"):
         PipelinedStream(FakeRecognizer(), pose=_pose(), pose_factory=_pose)
+
+
+def test_drop_auto_drops_from_a_camera_and_never_from_a_file():
+    assert [drop_policy(choice, camera) for choice in ("auto", "yes", "no") for camera in (True, False)] == [
+        True, False, True, True, False, False]
+    with pytest.raises(ValueError, match="Received: 'maybe'"):
+        drop_policy("maybe", True)
