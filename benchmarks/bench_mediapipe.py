@@ -66,12 +66,15 @@ def _time_clip(backend, frames) -> dict:
 
 
 def _figures(clips: list[dict]) -> dict:
+    from stadnet_keras.meters import timing_stats
+
     times = np.asarray([value for clip in clips for value in clip["times"]], np.float64)
+    stats = {key: float("nan") if value is None else value for key, value in timing_stats(times, (90,)).items()}
     frames = sum(clip["frames"] for clip in clips)
     return {
-        "median_ms_per_frame": float(np.median(times)) if times.size else float("nan"),
-        "mean_ms_per_frame": float(times.mean()) if times.size else float("nan"),
-        "p90_ms_per_frame": float(np.percentile(times, 90)) if times.size else float("nan"),
+        "median_ms_per_frame": stats["median"],
+        "mean_ms_per_frame": stats["mean"],
+        "p90_ms_per_frame": stats["p90"],
         "clip_median_ms": float(np.median([np.median(clip["times"]) for clip in clips if clip["times"]])),
         "cpu_ms_per_frame": sum(clip["cpu_ms"] for clip in clips) / max(times.size, 1),
         "first_frame_ms": float(np.median([clip["first"] for clip in clips])),

@@ -304,12 +304,9 @@ def check_clips(
 
     started = time.perf_counter()
     all_records, null_records, per_clip = [], [], {}
-    iterator = clips
-    if progress:
-        from tqdm import tqdm
+    from stadnet_keras.progress import progress_bar
 
-        iterator = tqdm(clips, desc="clips", unit="clip")
-    for count, clip in enumerate(iterator):
+    for count, clip in enumerate(progress_bar(clips, unit="clip", desc="clips", enabled=progress)):
         video = CLIP_DIR / f"M_{clip:05d}.avi"
         labels = BOX_DIR / f"Label_M_{clip:05d}.txt"
         sequence = cached_pose(video, cache_dir, factory, config)

@@ -959,14 +959,9 @@ def run_suite(only=None, quick: bool = False, out=None, json_path=None, resume: 
     suite = {"version": RESULTS_VERSION, "command": command or "stadnet bench", "quick": bool(quick),
              "started": _now(), "finished": None, "machine": describe_machine(probe_gpu=probe_gpu),
              "benchmarks": {}}
-    bar = None
-    if progress:
-        try:
-            from tqdm import tqdm
+    from stadnet_keras.progress import progress_bar
 
-            bar = tqdm(chosen, desc="benchmarks", unit="benchmark", file=sys.stderr)
-        except ImportError:
-            bar = None
+    bar = progress_bar(total=len(chosen), unit="benchmark", desc="benchmarks") if progress else None
     for benchmark in chosen:
         if bar is not None:
             bar.set_postfix_str(benchmark.name)
