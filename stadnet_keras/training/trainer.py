@@ -39,7 +39,9 @@ the contract its readers (evaluate, predict, stream, notebooks, benchmarks) shar
 Distribution: `training.strategy` `default`, `mirrored` (`tf.distribute.MirroredStrategy`,
 all local GPUs, also runs on one CPU) or `multi_worker`
 (`tf.distribute.MultiWorkerMirroredStrategy`, cluster from `TF_CONFIG`); models are built,
-loaded and compiled inside `strategy.scope()`, and only the chief writes files.
+loaded and compiled inside `strategy.scope()`, and only the chief writes files
+(:mod:`stadnet_keras.training.strategy`). The random state saved with each checkpoint is
+:mod:`stadnet_keras.training.random_state`'s.
 """
 
 from __future__ import annotations
@@ -69,38 +71,12 @@ from stadnet_keras.training.phases import (
     set_phase_trainable,
 )
 from stadnet_keras.training.progress import PhaseHeadings, keras_verbosity
+from stadnet_keras.training.random_state import capture_random_state, restore_random_state
 from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, load_keras, read_history
+from stadnet_keras.training.strategy import is_chief, make_strategy
 
 __all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "capture_random_state", "is_chief", "load_training_data",
            "make_dataset", "make_strategy", "read_history", "restore_random_state", "schedule_for", "train"]
-
-
-# --------------------------------------------------------------------------- distribution
-def make_strategy(name: str = "default"):
-    """The `tf.distribute` strategy named by `training.strategy`."""
-    import tensorflow as tf
-
-    if name == "default":
-        return tf.distribute.get_strategy()
-    if name == "mirrored":
-        return tf.distribute.MirroredStrategy()
-    if name == "multi_worker":
-        return tf.distribute.MultiWorkerMirroredStrategy()
-    raise ValueError(f"strategy must be default, mirrored or multi_worker. Received: {name!r}")
-
-
-def is_chief(strategy) -> bool:
-    """True unless this is a non-chief worker of a multi-worker cluster."""
-    resolver = getattr(strategy, "cluster_resolver", None)
-    if resolver is None:
-        return True
-    task_type, task_id = getattr(resolver, "task_type", None), getattr(resolver, "task_id", None)
-    if task_type in (None, "chief"):
-        return True
-    if task_type == "worker":
-        spec = resolver.cluster_spec().as_dict() if hasattr(resolver, "cluster_spec") else {}
-        return "chief" not in spec and int(task_id or 0) == 0
-    return False
 
 
 # --------------------------------------------------------------------------- data
@@ -323,68 +299,6 @@ def _metric(logs, name):
         elif not key.startswith("val_") and key.endswith(f"_{name}"):
             return float(value)
     return None
-
-
-def capture_random_state(model=None) -> dict:
-    """The random state a resumed run needs to continue bit-identically (JSON-able).
-
-    Python's and NumPy's global generators, Keras' global `SeedGenerator` (unseeded
-    initialisers) and the state of every `SeedGenerator` of `model` (the dropout masks),
-    in `model.variables` order. A `.keras` file does not hold the seed generators, and
-    loading one draws new seeds from Python's generator, so both are restored after the
-    checkpoint is loaded (:func:`restore_random_state`).
-
-    Args:
-        model: the model whose seed generators are saved (None: only the global state).
-
-    Returns:
-        `{"python", "numpy", "keras_global", "seed_generators"}`.
-    """
-    import random
-
-    from keras.src.backend.common import global_state
-    from keras.src.random.seed_generator import GLOBAL_SEED_GENERATOR
-
-    version, internal, gauss = random.getstate()
-    name, keys, position, has_gauss, cached = np.random.get_state()
-    generator = global_state.get_global_attribute(GLOBAL_SEED_GENERATOR)
-    return {
-        "python": [version, list(internal), gauss],
-        "numpy": [name, keys.tolist(), int(position), int(has_gauss), float(cached)],
-        "keras_global": None if generator is None else np.asarray(generator.state.value).tolist(),
-        "seed_generators": [] if model is None else [np.asarray(variable.value).tolist() for variable in _seed_states(model)],
-    }
-
-
-def _seed_states(model) -> list:
-    return [variable for variable in model.variables if variable.name == "seed_generator_state"]
-
-
-def restore_random_state(document: dict, model=None) -> None:
-    """Set the random state :func:`capture_random_state` returned (after loading the checkpoint).
-
-    Raises:
-        ValueError: the model has another number of seed generators than the checkpoint.
-    """
-    import random
-
-    from keras.src.backend.common import global_state
-    from keras.src.random.seed_generator import GLOBAL_SEED_GENERATOR, global_seed_generator
-
-    version, internal, gauss = document["python"]
-    random.setstate((version, tuple(internal), gauss))
-    name, keys, position, has_gauss, cached = document["numpy"]
-    np.random.set_state((name, np.asarray(keys, np.uint32), position, has_gauss, cached))
-    if document.get("keras_global") is not None:
-        generator = global_state.get_global_attribute(GLOBAL_SEED_GENERATOR) or global_seed_generator()
-        generator.state.assign(np.asarray(document["keras_global"], generator.state.dtype))
-    if model is not None:
-        states, saved = _seed_states(model), document.get("seed_generators", [])
-        if len(states) != len(saved):
-            raise ValueError(f"random.json: the checkpoint has {len(saved)} seed generators, the model "
-                             f"{len(states)}. Received: {model.name!r}")
-        for variable, value in zip(states, saved):
-            variable.assign(np.asarray(value, variable.dtype))
 
 
 class RunRecorder(keras.callbacks.Callback):
