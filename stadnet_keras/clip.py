@@ -27,12 +27,12 @@ from stadnet_keras.hands import (
     REFERENCE_HEIGHT,
     SIDES,
     _check_frame,
-    _check_size,
     _crop_stream,
     box_sides,
     crop_matrices,
     hand_locations,
 )
+from stadnet_keras.parameters import CROP_SIZE, check_crop_side
 from stadnet_keras.pose.keypoints import PoseSequence
 
 
@@ -142,7 +142,7 @@ def video_features(
     video_or_frames,
     sequence: PoseSequence,
     depth_estimators,
-    size: int = 224,
+    size: int = CROP_SIZE,
     layout: str = "paper",
     filter_kwargs: dict | None = None,
     reference_height: float = REFERENCE_HEIGHT,
@@ -193,7 +193,7 @@ def video_features(
     from stadnet_keras.pose.descriptors import dynamic_features, upper_body
     from stadnet_keras.pose.filter import filter_pose
 
-    size = _check_size(size)
+    size = check_crop_side(size)
     if not isinstance(sequence, PoseSequence):
         raise ValueError(f"video_features: `sequence` must be a PoseSequence. Received: {type(sequence).__name__}")
     frames, height, width, known_frames, source = _frame_source(video_or_frames)

@@ -33,6 +33,7 @@ from typing import Any, Optional, Union
 
 import yaml
 
+from stadnet_keras import parameters
 from stadnet_keras.io import read_text_file
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -40,7 +41,7 @@ PRESETS = ("chalearn", "praxis", "demo")
 STRATEGIES = ("default", "mirrored", "multi_worker")
 CELLS = ("lstm", "gru")
 LAYOUTS = ("paper", "released")
-#: `prepare.crop_encoding` (as `stadnet_keras.data.crops_codec.ENCODINGS`; config.py imports nothing of the package)
+#: `prepare.crop_encoding` (as `stadnet_keras.data.crops_codec.ENCODINGS`; config.py imports only the package's leaves)
 CROP_ENCODINGS = ("lzf", "jpeg", "png")
 
 
@@ -64,8 +65,8 @@ class PreparationConfig:
         jpeg_quality: JPEG quality (1..100) of `crop_encoding: jpeg`.
     """
 
-    crop_size: int = 224
-    sequence_length: int = 40
+    crop_size: int = parameters.CROP_SIZE
+    sequence_length: int = parameters.SEQUENCE_LENGTH
     layout: str = "paper"
     backend: str = "mediapipe"
     min_frames: int = 5
@@ -153,22 +154,23 @@ class DataConfig:
 
 @dataclass
 class ModelConfig:
-    """StaDNet head hyper-parameters (`build_stadnet_head` arguments).
+    """StaDNet head hyper-parameters (`build_stadnet_head` arguments, the same defaults:
+    both read `stadnet_keras.parameters`).
 
     `sequence_length`, `embedding_dim` and `pose_dim` may be `null`: they are then taken
     from the embeddings file; when set they must match it.
     """
 
-    sequence_length: Optional[int] = 40
-    embedding_dim: Optional[int] = 1024
-    pose_dim: Optional[int] = 129
-    pose_units: int = 256
-    fusion_units: int = 1024
-    rnn_units: tuple[int, ...] = (1024, 1024, 1024)
-    cell: str = "lstm"
-    dynamic_units: int = 512
-    fusion_dropout: float = 0.85
-    dropout: float = 0.5
+    sequence_length: Optional[int] = parameters.SEQUENCE_LENGTH
+    embedding_dim: Optional[int] = parameters.EMBEDDING_DIM
+    pose_dim: Optional[int] = parameters.POSE_DIM
+    pose_units: int = parameters.POSE_UNITS
+    fusion_units: int = parameters.FUSION_UNITS
+    rnn_units: tuple[int, ...] = parameters.RNN_UNITS
+    cell: str = parameters.CELL
+    dynamic_units: int = parameters.DYNAMIC_UNITS
+    fusion_dropout: float = parameters.FUSION_DROPOUT
+    dropout: float = parameters.DROPOUT
     use_mask: bool = False
 
 
@@ -447,18 +449,19 @@ def _bound_text(value) -> str:
 
 
 _COUNT, _NON_NEGATIVE = Range(1), Range(0)
+_CROP_NOTE = "Inception V3's minimum"
 _POSITIVE_RATE, _DECAY = Range(0, integer=False, open_minimum=True), Range(0, integer=False)
 _FRACTION = Range(0, 1, integer=False, open_maximum=True)
 #: The allowed range of every numeric field (one table; `tests/faults/test_config_ranges.py`
 #: fails for a numeric field without an entry). `null` stays allowed where the field is
 #: Optional; list fields are checked element by element.
 FIELD_RANGES = {
-    "prepare.crop_size": Range(75, note="Inception V3's minimum"),
+    "prepare.crop_size": Range(parameters.MIN_CROP_SIZE, note=_CROP_NOTE),
     "prepare.sequence_length": _COUNT,
     "prepare.min_frames": _COUNT,
     "prepare.workers": Range(1, note="or auto"),
     "prepare.jpeg_quality": Range(1, 100),
-    "static_detector.input_size": Range(75, note="Inception V3's minimum; or null"),
+    "static_detector.input_size": Range(parameters.MIN_CROP_SIZE, note=f"{_CROP_NOTE}; or null"),
     "static_detector.epochs": _NON_NEGATIVE,
     "static_detector.batch_size": _COUNT,
     "static_detector.learning_rate": _POSITIVE_RATE,

@@ -70,6 +70,7 @@ from typing import Iterable
 
 import numpy as np
 
+from stadnet_keras.parameters import CROP_SIZE, check_crop_side
 from stadnet_keras.pose.keypoints import (
     L_ELBOW,
     L_WRIST,
@@ -94,8 +95,6 @@ MAX_SIDE = 540.0
 DEFAULT_DEPTH = 1.5
 #: Rows of the virtual reference frame.
 REFERENCE_HEIGHT = 1080.0
-#: Smallest crop Inception V3 accepts.
-MIN_CROP_SIZE = 75
 #: Angle (degrees) meaning "forearm pointing up" = no rotation.
 UPRIGHT = 90.0
 #: Hand centre along the pose model's wrist -> knuckles axis, in units of that axis.
@@ -131,14 +130,6 @@ def _vector(name: str, array, frames: int | None = None) -> np.ndarray:
         expected = f"({frames},)" if frames is not None else "(T,)"
         raise ValueError(f"`{name}` must have shape {expected}. Received: shape {array.shape}")
     return array
-
-
-def _check_size(size) -> int:
-    if int(size) != size or int(size) < MIN_CROP_SIZE:
-        raise ValueError(
-            f"crop `size` must be an integer >= {MIN_CROP_SIZE} (Inception V3 minimum). Received: size={size}"
-        )
-    return int(size)
 
 
 # --------------------------------------------------------------------------- geometry
@@ -368,7 +359,7 @@ def crop_matrices(
     centres,
     sides,
     angles,
-    size: int = 224,
+    size: int = CROP_SIZE,
 ) -> np.ndarray:
     """Affine maps from crop pixels to source pixels, all frames at once (``(T, 2, 3)`` float64).
 
@@ -498,7 +489,7 @@ def crop_hands(
     angles,
     present,
     height: int,
-    size: int = 224,
+    size: int = CROP_SIZE,
     reference_height: float = REFERENCE_HEIGHT,
 ) -> np.ndarray:
     """Oriented ``S x S`` crops of one hand from original-resolution frames.
@@ -525,7 +516,7 @@ def crop_hands(
     >>> crops.shape, int(crops[0].min()), int(crops[1].max())
     ((2, 96, 96, 3), 200, 0)
     """
-    size = _check_size(size)
+    size = check_crop_side(size)
     centres, sides = _to_original(centres_ref, sides_ref, height, reference_height)
     matrices = crop_matrices(centres, sides, angles, size)
     present = np.asarray(present, bool).reshape(-1)

@@ -91,7 +91,7 @@ def tiny_static_detector(**overrides):
     from stadnet_keras.models import build_static_detector
 
     arguments = dict(
-        input_size=TINY_IMAGE_SIZE,
+        crop_size=TINY_IMAGE_SIZE,
         num_classes=TINY_NUM_STATIC,
         weights=None,
         embedding_dim=TINY_EMBEDDING_DIM,

@@ -3,7 +3,7 @@
 Every ``import`` and ``from ... import`` in ``stadnet_keras/`` is parsed (function-level
 imports included, relative imports resolved).  Stages, lowest first:
 
-    io, locks, video, config, metrics, figures  ->  pose  ->  depth, hands, spotting, render
+    io, locks, video, config, metrics, figures, exports, parameters  ->  pose  ->  depth, hands, spotting, render
     ->  clip  ->  data  ->  models  ->  training  ->  evaluation, inference
     ->  commands, cli, pipeline
 
@@ -22,7 +22,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "stadnet_keras"
 
 STAGES = [
-    {"io", "locks", "video", "config", "metrics", "figures", "exports"},
+    {"io", "locks", "video", "config", "metrics", "figures", "exports", "parameters"},
     {"pose"},
     {"depth", "hands", "spotting", "render"},
     {"clip"},

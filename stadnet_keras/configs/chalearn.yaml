@@ -13,7 +13,7 @@ prepare:                    # `stadnet prepare` (also read by train-static, embe
   backend: mediapipe        # ours: MediaPipe Holistic when a video has no OpenPose JSON (the paper used OpenPose)
   min_frames: 5             # ours: shorter videos are listed as too_short
   workers: 4                # ours: preparation processes
-  crop_encoding: jpeg         # ours (issue 15): one JPEG per crop, 1/12 of lzf's bytes on real IsoGD (18 vs 217 GB); lzf = arrays, png = lossless
+  crop_encoding: jpeg         # ours: one JPEG per crop, 1/12 of lzf's bytes on real IsoGD (18 vs 217 GB); lzf = arrays, png = lossless
   jpeg_quality: 90          # ours: PSNR 46.5 dB on real IsoGD crops at 224 px (benchmarks/project_isogd.py); jpeg only
 static_detector:            # `stadnet train-static` and `stadnet embed`
   input_size: null          # null = prepare.crop_size (the detector takes the crops prepare cuts)

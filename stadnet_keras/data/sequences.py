@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-SEQUENCE_LENGTH = 40
+from stadnet_keras.parameters import SEQUENCE_LENGTH  # T; also importable from here
 
 
 def sequence_window(length: int, sequence_length: int = SEQUENCE_LENGTH) -> tuple[int, int, int]:

@@ -54,6 +54,8 @@ import logging
 
 import numpy as np
 
+from stadnet_keras.parameters import SEQUENCE_LENGTH
+
 logger = logging.getLogger(__name__)
 
 #: The inputs of a head, in the order of :meth:`FastHead.predict`'s list form.
@@ -610,7 +612,7 @@ class FastHead:
 
     def warm_up(self, steps: int | None = None) -> "FastHead":
         """Trace / touch the functions once on zeros (``steps`` frames, default the head's ``T``); returns ``self``."""
-        steps = int(steps or self.sequence_length or 40)
+        steps = int(steps or self.sequence_length or SEQUENCE_LENGTH)
         weights = self.weights
         self.predict([np.zeros((1, steps, weights.embedding_dim), np.float32)] * 2
                      + [np.zeros((1, steps, weights.pose_dim), np.float32)])

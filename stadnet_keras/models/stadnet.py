@@ -40,6 +40,19 @@ import numpy as np
 from keras import ops
 
 from stadnet_keras.models.static_detector import STATIC_CLASSES, build_static_detector
+from stadnet_keras.parameters import (
+    CELL,
+    CROP_SIZE,
+    DROPOUT,
+    DYNAMIC_UNITS,
+    EMBEDDING_DIM,
+    FUSION_DROPOUT,
+    FUSION_UNITS,
+    POSE_DIM,
+    POSE_UNITS,
+    RNN_UNITS,
+    SEQUENCE_LENGTH,
+)
 
 
 # ---------------------------------------------------------------------------------------
@@ -308,6 +321,7 @@ class StaDNetHead(_DynamicModel):
     A functional ``keras.Model`` built in ``__init__``; ``get_config()`` returns the
     constructor arguments, so a saved head reloads (``safe_mode=True``) as the same
     class with the same flags, and :meth:`StaDNet.from_head` builds the full model from it.
+    The defaults are :mod:`stadnet_keras.parameters`' (those of ``config.ModelConfig`` too).
 
     Args:
         num_classes: number of dynamic gesture classes.
@@ -343,16 +357,16 @@ class StaDNetHead(_DynamicModel):
     def __init__(
         self,
         num_classes,
-        sequence_length=40,
-        embedding_dim=1024,
-        pose_dim=129,
-        pose_units=256,
-        fusion_units=1024,
-        rnn_units=(1024, 1024, 1024),
-        cell="lstm",
-        dynamic_units=512,
-        fusion_dropout=0.85,
-        dropout=0.5,
+        sequence_length=SEQUENCE_LENGTH,
+        embedding_dim=EMBEDDING_DIM,
+        pose_dim=POSE_DIM,
+        pose_units=POSE_UNITS,
+        fusion_units=FUSION_UNITS,
+        rnn_units=RNN_UNITS,
+        cell=CELL,
+        dynamic_units=DYNAMIC_UNITS,
+        fusion_dropout=FUSION_DROPOUT,
+        dropout=DROPOUT,
         use_mask=False,
         pose_mean=None,
         pose_std=None,
@@ -391,10 +405,12 @@ class StaDNet(_DynamicModel):
         static_detector: the static detector ``g_sta`` (a model from
             :func:`build_static_detector`, its serialised config, or a path to its
             ``.keras`` file). None builds an untrained one (``weights=None``) of
-            ``image_size`` and ``num_static``.
+            ``crop_size`` and ``num_static``.
         sequence_length: frames per sample ``T`` (40), or None for any length.
-        image_size: side ``S`` of the hand crops; None = the detector's (224 when
+        crop_size: side ``S`` of the hand crops; None = the detector's (224 when
             building one). A value that differs from the detector's is an error.
+            ``image_size``, its old name, is accepted too (models saved before the rename
+            hold it).
         num_static: static classes; None = the detector's (10 when building one).
         other arguments: as :class:`StaDNetHead` (same layers, same names).
 
@@ -417,16 +433,16 @@ class StaDNet(_DynamicModel):
         self,
         num_classes,
         static_detector=None,
-        sequence_length=40,
-        image_size=None,
-        pose_dim=129,
-        pose_units=256,
-        fusion_units=1024,
-        rnn_units=(1024, 1024, 1024),
-        cell="lstm",
-        dynamic_units=512,
-        fusion_dropout=0.85,
-        dropout=0.5,
+        sequence_length=SEQUENCE_LENGTH,
+        crop_size=None,
+        pose_dim=POSE_DIM,
+        pose_units=POSE_UNITS,
+        fusion_units=FUSION_UNITS,
+        rnn_units=RNN_UNITS,
+        cell=CELL,
+        dynamic_units=DYNAMIC_UNITS,
+        fusion_dropout=FUSION_DROPOUT,
+        dropout=DROPOUT,
         use_mask=False,
         num_static=None,
         pose_mean=None,
@@ -437,7 +453,7 @@ class StaDNet(_DynamicModel):
         arguments = {key: value for key, value in locals().items() if key in DYNAMIC_ARGUMENTS}
         rnn_units = _check_arguments(num_classes, rnn_units, cell, sequence_length)
         arguments["rnn_units"] = rnn_units
-        static_detector = _resolve_detector(static_detector, image_size, num_static)
+        static_detector = _resolve_detector(static_detector, kwargs.pop("image_size", crop_size), num_static)
         detector_size = static_detector.input_shape[1]
         steps = None if sequence_length is None else int(sequence_length)
         left_hand = keras.Input(shape=(steps, detector_size, detector_size, 3), name="left_hand")
@@ -460,8 +476,13 @@ class StaDNet(_DynamicModel):
         outputs = {"dynamic_gesture": dynamic_gesture, "static_left": static_left, "static_right": static_right}
         super().__init__(inputs=inputs, outputs=outputs, name=name, **kwargs)
         self._store_dynamic_arguments(arguments)
-        self.image_size = int(detector_size)
+        self.crop_size = int(detector_size)
         self.num_static = int(static_detector.get_layer("static_gesture").units)
+
+    @property
+    def image_size(self):
+        """The old name of ``crop_size``."""
+        return self.crop_size
 
     @property
     def static_detector(self):
@@ -471,7 +492,7 @@ class StaDNet(_DynamicModel):
     def get_config(self):
         return {"name": self.name, "trainable": self.trainable,
                 "static_detector": keras.saving.serialize_keras_object(self.static_detector),
-                "image_size": self.image_size, "num_static": self.num_static, **self.dynamic_config()}
+                "crop_size": self.crop_size, "num_static": self.num_static, **self.dynamic_config()}
 
     @classmethod
     def from_head(cls, head, static_detector, **overrides):
@@ -508,23 +529,23 @@ class StaDNet(_DynamicModel):
         return model
 
 
-def _resolve_detector(static_detector, image_size, num_static):
+def _resolve_detector(static_detector, crop_size, num_static):
     if isinstance(static_detector, (str, os.PathLike)):
         static_detector = keras.saving.load_model(os.fspath(static_detector), safe_mode=True)
     elif isinstance(static_detector, dict):
         static_detector = keras.saving.deserialize_keras_object(static_detector)
     if static_detector is None:
         static_detector = build_static_detector(
-            input_size=224 if image_size is None else image_size,
+            crop_size=CROP_SIZE if crop_size is None else crop_size,
             num_classes=len(STATIC_CLASSES) if num_static is None else num_static,
             weights=None,
         )
     detector_size = static_detector.input_shape[1]
     detector_classes = static_detector.get_layer("static_gesture").units
-    if image_size is not None and int(image_size) != detector_size:
+    if crop_size is not None and int(crop_size) != detector_size:
         raise ValueError(
-            f"`image_size` must match the static detector's input size {detector_size}. "
-            f"Received: image_size={image_size}"
+            f"`crop_size` must match the static detector's crop size {detector_size}. "
+            f"Received: crop_size={crop_size}"
         )
     if num_static is not None and int(num_static) != detector_classes:
         raise ValueError(

@@ -8,8 +8,10 @@ what StaDNet's recurrent part consumes) and the per-frame static gesture probabi
 
 The detector is a ``keras.Model`` subclass built functionally in ``__init__`` (the
 keras-hub "backbone" pattern): ``get_config()`` returns the constructor arguments, so a
-saved detector carries its input size and class names, and reloading never downloads
-ImageNet weights (the archive already holds the trained weights).
+saved detector carries its crop size and class names, and reloading never downloads
+ImageNet weights (the archive already holds the trained weights). The crop side is
+``crop_size`` (:data:`stadnet_keras.parameters.CROP_SIZE` by default); detectors saved
+before it had that name hold ``input_size``, which still loads.
 """
 
 from __future__ import annotations
@@ -18,11 +20,10 @@ import os
 
 import keras
 
+from stadnet_keras.parameters import CROP_SIZE, EMBEDDING_DIM, STATIC_DROPOUT, check_crop_side
+
 #: OpenSign's 10 static classes: 9 ASL signs and "none" (paper §4, Fig. 13).
 STATIC_CLASSES = ("A", "F", "D", "L", "7", "5", "V", "W", "Y", "none")
-
-#: Inception V3 without its top needs at least 75×75 inputs.
-MIN_INPUT_SIZE = 75
 
 
 def _resolve_weights(weights):
@@ -72,7 +73,8 @@ class StaticDetector(keras.Model):
     Prefer :func:`build_static_detector`, which has the same arguments.
 
     Args:
-        input_size: side ``S`` of the square input crops, at least 75.
+        crop_size: side ``S`` of the square input crops, at least 75 (``input_size``,
+            its old name, is accepted too: detectors saved before the rename hold it).
         num_classes: number of static classes. ``None`` means ``len(class_names)``
             when class names are given, else 10 (``STATIC_CLASSES``).
         weights: ``"imagenet"`` (Keras downloads the Inception V3 ImageNet weights),
@@ -91,7 +93,7 @@ class StaticDetector(keras.Model):
 
     Example:
     ```python
-    detector = StaticDetector(input_size=75, num_classes=4, weights=None)
+    detector = StaticDetector(crop_size=75, num_classes=4, weights=None)
     outputs = detector(np.zeros((2, 75, 75, 3), "float32"))
     outputs["embedding"].shape  # (2, 1024)
     ```
@@ -103,21 +105,16 @@ class StaticDetector(keras.Model):
 
     def __init__(
         self,
-        input_size=224,
+        crop_size=CROP_SIZE,
         num_classes=None,
         weights=None,
-        embedding_dim=1024,
-        dropout=0.5,
+        embedding_dim=EMBEDDING_DIM,
+        dropout=STATIC_DROPOUT,
         class_names=None,
         name="static_detector",
         **kwargs,
     ):
-        input_size = int(input_size)
-        if input_size < MIN_INPUT_SIZE:
-            raise ValueError(
-                f"Inception V3 needs input crops of at least {MIN_INPUT_SIZE}×{MIN_INPUT_SIZE} "
-                f"pixels. Received: input_size={input_size}"
-            )
+        crop_size = check_crop_side(kwargs.pop("input_size", crop_size), "crop_size")
         if class_names is not None:
             class_names = tuple(str(class_name) for class_name in class_names)
             if num_classes is None:
@@ -137,12 +134,12 @@ class StaticDetector(keras.Model):
         backbone_weights, weights_path = _resolve_weights(weights)
 
         # === Functional model ===
-        image = keras.Input(shape=(input_size, input_size, 3), name="image")
+        image = keras.Input(shape=(crop_size, crop_size, 3), name="image")
         scaled = keras.layers.Rescaling(scale=2.0, offset=-1.0, name="rescale")(image)
         backbone = keras.applications.InceptionV3(
             include_top=False,
             weights=backbone_weights,
-            input_shape=(input_size, input_size, 3),
+            input_shape=(crop_size, crop_size, 3),
             pooling="avg",
         )
         features = backbone(scaled)
@@ -157,7 +154,7 @@ class StaticDetector(keras.Model):
         )
 
         # === Config ===
-        self.input_size = input_size
+        self.crop_size = crop_size
         self.num_classes = num_classes
         self.embedding_dim = int(embedding_dim)
         self.dropout = float(dropout)
@@ -165,6 +162,11 @@ class StaticDetector(keras.Model):
 
         if weights_path is not None:
             self._load_weights_file(weights_path, backbone)
+
+    @property
+    def input_size(self):
+        """The old name of ``crop_size``."""
+        return self.crop_size
 
     def _load_weights_file(self, path, backbone):
         target = self if _holds_detector_weights(path) else backbone
@@ -179,7 +181,7 @@ class StaticDetector(keras.Model):
     def get_config(self):
         # Weights are not part of the config: a saved model restores its own weights.
         return {
-            "input_size": self.input_size,
+            "crop_size": self.crop_size,
             "num_classes": self.num_classes,
             "embedding_dim": self.embedding_dim,
             "dropout": self.dropout,
@@ -194,18 +196,19 @@ class StaticDetector(keras.Model):
 
 
 def build_static_detector(
-    input_size=224,
+    crop_size=CROP_SIZE,
     num_classes=None,
     weights="imagenet",
-    embedding_dim=1024,
-    dropout=0.5,
+    embedding_dim=EMBEDDING_DIM,
+    dropout=STATIC_DROPOUT,
     class_names=None,
     name="static_detector",
+    **kwargs,
 ):
     """Builds the static hand gesture detector ``g_sta``.
 
     Args:
-        input_size: side ``S`` of the square hand crops (224 in the released code; ≥ 75).
+        crop_size: side ``S`` of the square hand crops (224 in the released code; ≥ 75).
         num_classes: number of static classes; ``None`` means ``len(class_names)`` if
             given, else 10 (``STATIC_CLASSES``).
         weights: ``"imagenet"`` (downloaded by Keras on first use), ``None`` or a path
@@ -214,6 +217,8 @@ def build_static_detector(
         dropout: dropout rate before the classifier.
         class_names: optional class names, kept in the model's config.
         name: model name.
+        **kwargs: more :class:`StaticDetector` arguments (``input_size``, the old name of
+            ``crop_size``).
 
     Returns:
         A :class:`StaticDetector` (a ``keras.Model``): input ``(B, S, S, 3)`` in
@@ -221,17 +226,18 @@ def build_static_detector(
 
     Example:
     ```python
-    detector = build_static_detector(input_size=75, num_classes=4, weights=None)
+    detector = build_static_detector(crop_size=75, num_classes=4, weights=None)
     ```
     """
     return StaticDetector(
-        input_size=input_size,
+        crop_size=crop_size,
         num_classes=num_classes,
         weights=weights,
         embedding_dim=embedding_dim,
         dropout=dropout,
         class_names=class_names,
         name=name,
+        **kwargs,
     )
 
 

@@ -1,5 +1,9 @@
 """StaDNet full model and head (DESIGN §5): names, shapes, masks, weight transfer, saving."""
 
+import inspect
+import json
+import zipfile
+
 import keras
 import numpy as np
 import pytest
@@ -9,11 +13,15 @@ from stadnet_keras.models import (
     FrameMask,
     FramePresence,
     PoseNormalization,
+    StaDNet,
+    StaDNetHead,
     build_stadnet,
     build_stadnet_head,
     load_weights_by_name,
     replace_classifier,
 )
+from stadnet_keras import parameters
+from stadnet_keras.config import ModelConfig
 from stadnet_keras.data.embed import embed_frames
 from tests.keras_helpers import (
     TINY_EMBEDDING_DIM,
@@ -187,13 +195,60 @@ def test_full_model_save_load_round_trip(detector):
     assert reloaded.get_layer("static_detector").layer.class_names is None
 
 
+@pytest.mark.slow
+def test_a_full_model_saved_before_crop_size_had_its_name_still_loads(detector, tmp_path):
+    """``.keras`` files written before the rename hold ``image_size`` (StaDNet) and ``input_size``
+    (its detector); the same file with those keys loads and predicts the same."""
+    model = full_model(detector, sequence_length=2)
+    randomise(model, seed=8)
+    model.save(tmp_path / "new.keras")
+    old = tmp_path / "old.keras"
+    with zipfile.ZipFile(tmp_path / "new.keras") as source, zipfile.ZipFile(old, "w") as target:
+        for item in source.infolist():
+            data = source.read(item.filename)
+            if item.filename == "config.json":
+                document = json.loads(data)
+                outer = document["config"]
+                outer["image_size"] = outer.pop("crop_size")
+                inner = outer["static_detector"]["config"]
+                inner["input_size"] = inner.pop("crop_size")
+                data = json.dumps(document).encode()
+            target.writestr(item, data)
+    reloaded = keras.saving.load_model(old, safe_mode=True)
+    assert isinstance(reloaded, StaDNet) and reloaded.crop_size == reloaded.static_detector.crop_size == TINY_IMAGE_SIZE
+    assert reloaded.image_size == reloaded.static_detector.input_size == TINY_IMAGE_SIZE  # the old attribute names
+    assert "crop_size" in reloaded.get_config() and "image_size" not in reloaded.get_config()
+    inputs = random_videos(1, 2, seed=9)
+    assert_outputs_equal(predict(model, inputs), predict(reloaded, inputs))
+
+
+def test_head_and_full_model_defaults_are_the_configs(detector):
+    """One source of defaults: ``stadnet_keras.parameters``, read by both constructors and ``ModelConfig``."""
+    defaults = ModelConfig()
+    for cls in (StaDNetHead, StaDNet):
+        signature = inspect.signature(cls.__init__).parameters
+        for name in ("sequence_length", "embedding_dim", "pose_dim", "pose_units", "fusion_units", "rnn_units", "cell",
+                     "dynamic_units", "fusion_dropout", "dropout", "use_mask"):
+            if name in signature:
+                assert signature[name].default == getattr(defaults, name), (cls.__name__, name)
+    assert (defaults.sequence_length, defaults.embedding_dim, defaults.rnn_units) == (40, 1024, (1024, 1024, 1024))
+    assert parameters.POSE_DIM == defaults.pose_dim == 129
+    head = build_stadnet_head(num_classes=3, sequence_length=None, rnn_units=(4,), embedding_dim=8, pose_units=4,
+                              fusion_units=4, dynamic_units=4)
+    assert head.get_config()["fusion_dropout"] == 0.85 and head.get_config()["cell"] == "lstm"
+
+
 def test_full_model_argument_checks(detector):
     model = build_stadnet(num_classes=3, static_detector=detector, sequence_length=2, rnn_units=8,
                           pose_units=4, fusion_units=8, dynamic_units=4)
-    assert model.input["left_hand"].shape[2] == TINY_IMAGE_SIZE  # image size from the detector
+    assert model.input["left_hand"].shape[2] == TINY_IMAGE_SIZE  # crop size from the detector
     assert model.output["static_left"].shape[-1] == TINY_NUM_STATIC
-    with pytest.raises(ValueError, match="image_size.*Received"):
+    with pytest.raises(ValueError, match="crop_size.*Received"):
+        build_stadnet(num_classes=3, static_detector=detector, crop_size=224)
+    with pytest.raises(ValueError, match="crop_size.*Received: crop_size=224"):  # the old name, checked the same way
         build_stadnet(num_classes=3, static_detector=detector, image_size=224)
+    assert build_stadnet(num_classes=3, static_detector=detector, sequence_length=2, rnn_units=8, pose_units=4,
+                         fusion_units=8, dynamic_units=4, image_size=TINY_IMAGE_SIZE).crop_size == TINY_IMAGE_SIZE
     with pytest.raises(ValueError, match="num_static.*Received"):
         build_stadnet(num_classes=3, static_detector=detector, num_static=10)
     with pytest.raises(ValueError, match="cell.*Received"):

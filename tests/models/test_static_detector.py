@@ -65,20 +65,20 @@ def test_save_load_round_trip(detector, images):
     reloaded = assert_save_load_round_trip(detector, images)
     assert isinstance(reloaded, StaticDetector)
     assert reloaded.class_names == CLASS_NAMES
-    assert reloaded.input_size == TINY_IMAGE_SIZE
+    assert reloaded.crop_size == TINY_IMAGE_SIZE
 
 
 @pytest.mark.slow
 def test_default_classes_and_config():
     # The get_config / from_config round trip of the detector is exercised (configs compared)
     # by test_save_load_round_trip: loading a .keras file rebuilds it with from_config.
-    default = build_static_detector(input_size=TINY_IMAGE_SIZE, weights=None, embedding_dim=8)
+    default = build_static_detector(crop_size=TINY_IMAGE_SIZE, weights=None, embedding_dim=8)
     assert len(STATIC_CLASSES) == 10 and STATIC_CLASSES[-1] == "none"
     assert default.get_layer("static_gesture").units == 10
     assert static_class_names(default) == STATIC_CLASSES
     config = default.get_config()
     assert "weights" not in config  # reloading never downloads
-    assert config == {"input_size": TINY_IMAGE_SIZE, "num_classes": 10, "embedding_dim": 8, "dropout": 0.5,
+    assert config == {"crop_size": TINY_IMAGE_SIZE, "num_classes": 10, "embedding_dim": 8, "dropout": 0.5,
                       "class_names": None, "name": "static_detector", "trainable": True}
     serialized = keras.saving.serialize_keras_object(default)
     assert serialized["registered_name"] == "stadnet_keras>StaticDetector"
@@ -105,7 +105,8 @@ def test_weights_path_loads_detector_or_backbone_weights(detector, images, tmp_p
 @pytest.mark.parametrize(
     "arguments, message",
     [
-        (dict(input_size=64), "at least 75"),
+        (dict(crop_size=64), "at least 75"),
+        (dict(input_size=64), "at least 75"),  # the old name of crop_size (detectors saved before the rename)
         (dict(num_classes=3, class_names=("a", "b")), "class_names"),
         (dict(weights="/nonexistent/weights.h5"), "weights"),
         (dict(weights=3), "weights"),
@@ -114,5 +115,5 @@ def test_weights_path_loads_detector_or_backbone_weights(detector, images, tmp_p
 )
 def test_bad_arguments(arguments, message):
     with pytest.raises(ValueError, match=message) as error:
-        build_static_detector(**{"input_size": TINY_IMAGE_SIZE, "weights": None, **arguments})
+        build_static_detector(**{"crop_size": TINY_IMAGE_SIZE, "weights": None, **arguments})
     assert "Received:" in str(error.value)

@@ -311,7 +311,7 @@ def test_adam_with_decay_follows_old_keras_adam():
 def test_full_stadnet_keeps_the_cnn_frozen_unless_train_cnn():
     from stadnet_keras.models import build_stadnet, build_static_detector
 
-    detector = build_static_detector(input_size=75, num_classes=3, weights=None, embedding_dim=8)
+    detector = build_static_detector(crop_size=75, num_classes=3, weights=None, embedding_dim=8)
     full = build_stadnet(
         4, static_detector=detector, sequence_length=2, pose_dim=POSE_DIM, pose_units=4, fusion_units=8,
         rnn_units=(4, 4), dynamic_units=4,
