@@ -18,12 +18,12 @@ from pathlib import Path
 from stadnet_keras.commands.options import (
     add_config_options,
     add_wait_option,
-    check_crop_size,
     check_output_file,
     features_crop_size,
     given_or,
     load_command_config,
 )
+from stadnet_keras.parameters import check_crop_size
 
 
 def configure_parser(parser: argparse.ArgumentParser):

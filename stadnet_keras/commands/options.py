@@ -15,6 +15,7 @@ import argparse
 from pathlib import Path
 
 from stadnet_keras.config import PRESETS
+from stadnet_keras.parameters import check_crop_size
 
 #: ``--progress`` of the commands that run Keras ``fit`` (``train-static``, ``train``) -> Keras
 #: verbosity (``auto``: a bar per batch in a terminal, one line per epoch otherwise); the
@@ -125,32 +126,6 @@ def features_crop_size(path) -> int:
         if "left" in handle and handle["left"].ndim == 5:
             return int(handle["left"].shape[2])
     raise ValueError(f"{path}: not a features file (no 'S' attribute, no (N, T, S, S, 3) 'left'). Received: no crop size")
-
-
-def check_crop_size(data_size: int, data_name: str, detector_size: int, detector_name: str, fix: str) -> None:
-    """Raise when hand crops and a static detector disagree on the crop side.
-
-    Args:
-        data_size: crop side of the data (a features file's ``S``, a config's crop size).
-        data_name: what holds those crops, e.g. ``"features.h5"``.
-        detector_size: the detector's input side.
-        detector_name: what states it, e.g. ``"--input-size"`` or ``"the detector static.keras"``.
-        fix: the option that fixes it, e.g. ``"leave --input-size unset"``.
-
-    Raises:
-        ValueError: one line naming both values and the fix.
-
-    Example:
-    >>> check_crop_size(75, "features.h5", 224, "--input-size", "leave --input-size unset")
-    Traceback (most recent call last):
-    ...
-    ValueError: features.h5: 75-px hand crops; --input-size: 224 px (crops are never resized silently); leave --input-size unset. Received: crop size 75, detector input 224
-    """
-    if int(data_size) != int(detector_size):
-        raise ValueError(
-            f"{data_name}: {int(data_size)}-px hand crops; {detector_name}: {int(detector_size)} px (crops are never "
-            f"resized silently); {fix}. Received: crop size {int(data_size)}, detector input {int(detector_size)}"
-        )
 
 
 def check_run_crop_size(args, config, detector_size: int, run) -> None:

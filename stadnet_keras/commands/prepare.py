@@ -177,12 +177,9 @@ class DetectorFile:
         Raises:
             ValueError: its input side differs from ``crop_size``.
         """
-        from stadnet_keras.data.prepare_embed import embed_settings
+        from stadnet_keras.data.prepare_embed import check_embed_crop_size, embed_settings
         from stadnet_keras.models.static_detector import static_class_names
 
         detector = self.load()
-        size = int(detector.input_shape[1])
-        if size != int(crop_size):
-            raise ValueError(f"{self.path}: the detector takes {size}-px crops but prepare cuts {crop_size}-px crops; "
-                             f"give --size {size} (or --set prepare.crop_size={size}). Received: crop size {crop_size}")
+        check_embed_crop_size(crop_size, detector, self.path)
         return embed_settings(detector, self.path, static_class_names(detector), batch_size)

@@ -38,6 +38,7 @@ import numpy as np
 from stadnet_keras.data.embed import embed_frames
 from stadnet_keras.data.hdf5 import POSE_DIM, embeddings_layout, embeddings_schema
 from stadnet_keras.io import file_sha256
+from stadnet_keras.parameters import check_crop_size
 
 
 def embed_settings(detector, path, class_names: Sequence[str], batch_size: int = 64) -> dict:
@@ -69,6 +70,14 @@ def embed_settings(detector, path, class_names: Sequence[str], batch_size: int =
     return {"detector": str(Path(path).resolve()), "sha256": file_sha256(path), "batch_size": int(batch_size),
             "embedding_dim": int(outputs["embedding"].shape[-1]), "num_static": num_static,
             "static_class_names": names, "input_size": int(detector.input_shape[1])}
+
+
+def check_embed_crop_size(crop_size: int, detector, path) -> None:
+    """``prepare --embed``: the crops prepare cuts must be the detector's input side
+    (:func:`stadnet_keras.parameters.check_crop_size`, one line naming both and ``--size``)."""
+    size = int(detector.input_shape[1])
+    check_crop_size(crop_size, "prepare (--size / prepare.crop_size)", size, f"the detector {path}",
+                    f"give --size {size} (or --set prepare.crop_size={size})")
 
 
 def embedded_schema(config) -> dict:
@@ -129,10 +138,7 @@ class EmbeddingProcessor:
     def detector(self):
         if self._detector is None:
             detector = self.embedder.load()
-            size = int(detector.input_shape[1])
-            if size != int(self.config.size):
-                raise ValueError(f"{self.config.embed['detector']}: the detector takes {size}-px crops, prepare cuts "
-                                 f"{self.config.size}-px crops; give --size {size}. Received: --size {self.config.size}")
+            check_embed_crop_size(self.config.size, detector, self.config.embed["detector"])
             self._detector = detector
         return self._detector
 
