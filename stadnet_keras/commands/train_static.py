@@ -32,11 +32,11 @@ from pathlib import Path
 from stadnet_keras.commands.options import (
     add_config_options,
     add_progress_option,
-    check_crop_size,
     features_crop_size,
     given_or,
     load_command_config,
 )
+from stadnet_keras.parameters import check_crop_size
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -81,8 +81,8 @@ def _is_features_file(data: Path) -> bool:
     return not data.is_dir() and (data.suffix.lower() in (".h5", ".hdf5") or data.is_file())
 
 
-def input_size(args, config) -> int:
-    """The detector's input side: ``--input-size``, the config, the features file, ``prepare.crop_size``.
+def detector_crop_size(args, config) -> int:
+    """The detector's crop side: ``--input-size``, the config, the features file, ``prepare.crop_size``.
 
     Raises:
         ValueError: a features file whose crops differ from an input size that was asked for.
@@ -124,7 +124,7 @@ def run(args) -> int:
     if args.data is None and epochs > 0:
         raise ValueError("DATA (an image folder or a features HDF5) is needed to train; only --epochs 0 goes "
                          "without. Received: no DATA")
-    size = input_size(args, config)
+    size = detector_crop_size(args, config)
     weights = detector_weights(given_or(args.weights, settings.weights))
     if epochs == 0:
         path = save_initial_detector(args.out, size, weights)
@@ -135,7 +135,7 @@ def run(args) -> int:
     metrics = train_static_detector(
         args.data,
         args.out,
-        input_size=size,
+        crop_size=size,
         weights=weights,
         epochs=epochs,
         batch_size=given_or(args.batch_size, settings.batch_size),

@@ -5,7 +5,12 @@
 - :mod:`stadnet_keras.training.trainer` — `train(config, run_dir, resume=False)`.
 - :mod:`stadnet_keras.training.run_directory` — `RunDirectory`, the run directory that
   `train` writes and evaluation, inference, the notebooks and the benchmarks read.
-- :mod:`stadnet_keras.training.static` — `train_static_detector` (the static hand detector).
+- :mod:`stadnet_keras.training.strategy`, :mod:`stadnet_keras.training.random_state` — the
+  `tf.distribute` strategy and the random state a resumed run restores.
+- :mod:`stadnet_keras.training.static` — `train_static_detector` (the static hand detector),
+  with :mod:`~stadnet_keras.training.augmentation` (its crops and batches) and
+  :mod:`~stadnet_keras.training.batch_norm` (its BatchNorm handling).
+- :mod:`stadnet_keras.training.compiling` — `compile_for_fit`, `FusedAdam`, `without_graph_optimizer`.
 
 The `stadnet train` command is :mod:`stadnet_keras.commands.train`.
 

@@ -24,9 +24,14 @@ Decision: build both eagerly right after ``compile``:
 element-wise ops. For Inception V3's 190 variables (22 M weights) it cut the first
 ``train_on_batch`` from 7.5 s to 5.3 s and a step of 32 × 75 × 75 from 0.378 s to
 0.346 s on the 2-core CPU; after 20 updates it equals Keras' Adam to 5e-7.
+
+:func:`without_graph_optimizer` turns TensorFlow's graph optimizer (grappler) off for the
+steps traced inside it (a short CPU run of the static detector).
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import keras
 
@@ -130,3 +135,23 @@ class FusedAdam(keras.optimizers.Adam):
             grad=tf.cast(gradient, dtype),
             use_locking=False,
         )
+
+
+@contextlib.contextmanager
+def without_graph_optimizer():
+    """TensorFlow's graph optimizer (grappler) off for the functions first run inside the block.
+
+    Grappler rewrites a traced step before its first run. For Inception V3's train step
+    at 75 px on the 2-core CPU it took 3 s of the 10 s first step and left the steps
+    no faster (0.37 s a batch of 32 either way, ``train_on_batch``), so a run of a few
+    dozen steps is quicker without it. It stays on by default: on a GPU its layout and
+    fusion passes matter. The previous options are restored afterwards.
+    """
+    import tensorflow as tf
+
+    saved = tf.config.optimizer.get_experimental_options()
+    tf.config.optimizer.set_experimental_options({"disable_meta_optimizer": True})
+    try:
+        yield
+    finally:
+        tf.config.optimizer.set_experimental_options({"disable_meta_optimizer": bool(saved.get("disable_meta_optimizer", False))})

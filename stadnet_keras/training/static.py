@@ -16,7 +16,11 @@ brightness / contrast changes, and random backgrounds (solid colour, smooth nois
 a gradient) painted over the *background mask*: the alpha channel when given, else the
 pixels that are exactly zero (outside the rotated hand crop, zero padding, and the
 corners a rotation uncovers). Horizontal flips are off by default because left and
-right hands matter (``--flip`` turns them on).
+right hands matter (``--flip`` turns them on). The augmentation and the batches
+(:mod:`stadnet_keras.training.augmentation`), the BatchNorm handling
+(:mod:`stadnet_keras.training.batch_norm`) and the compile settings
+(:mod:`stadnet_keras.training.compiling`) have their own modules; this one holds the data
+sources and the training run.
 
 Validation: the file's ``valid`` split for an HDF5 file (``test`` samples are never
 used), otherwise a stratified random ``--validation-split``. ``frame_stride`` (features
@@ -39,14 +43,23 @@ import contextlib
 import json
 import math
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from stadnet_keras import figures, metrics as metrics_lib
 from stadnet_keras.io import atomic_path, atomic_write_text
+from stadnet_keras.parameters import CROP_SIZE, EMBEDDING_DIM, STATIC_DROPOUT
+from stadnet_keras.training.augmentation import Augmentation, background_mask, crop_dataset_class, random_background
+from stadnet_keras.training.batch_norm import RECALIBRATION_BATCH, override_batch_norm_momentum, recalibrate_batch_norm
+from stadnet_keras.training.compiling import FusedAdam, compile_for_fit, without_graph_optimizer
 from stadnet_keras.training.progress import keras_verbosity
+
+#: the public names: Augmentation, background_mask and the BatchNorm and grappler helpers live in
+#: augmentation.py, batch_norm.py and compiling.py and are importable from here too
+__all__ = ["Augmentation", "FeaturesSource", "FolderSource", "IMAGENET_NOTOP_FILE", "background_mask", "build_detector",
+           "every_kth_frame", "open_source", "override_batch_norm_momentum", "random_background",
+           "recalibrate_batch_norm", "train_static_detector", "without_graph_optimizer"]
 
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 VALID_SPLITS = ("valid", "validation", "val")
@@ -76,22 +89,6 @@ def _resize(image, size):
         return image
     interpolation = cv2.INTER_AREA if image.shape[0] > size else cv2.INTER_LINEAR
     return cv2.resize(image, (size, size), interpolation=interpolation)
-
-
-def background_mask(image, alpha=None):
-    """Background pixels of a crop: ``alpha < 128`` when an alpha channel is given, else
-    the pixels whose three channels are exactly zero.
-
-    Args:
-        image: ``(S, S, 3)`` uint8.
-        alpha: optional ``(S, S)`` uint8 alpha channel.
-
-    Returns:
-        ``(S, S)`` bool, True = background.
-    """
-    if alpha is not None:
-        return np.asarray(alpha) < 128
-    return ~np.asarray(image).any(axis=-1)
 
 
 class FolderSource:
@@ -290,230 +287,16 @@ def open_source(data):
     raise FileNotFoundError(f"{data}: neither an image folder nor a features HDF5 file")
 
 
-# ---------------------------------------------------------------------------------------
-# Augmentation
-# ---------------------------------------------------------------------------------------
-
-
-@dataclass
-class Augmentation:
-    """Random changes applied to training crops.
-
-    Args:
-        max_rotation: rotations drawn uniformly in ``±max_rotation`` degrees.
-        brightness: gain drawn in ``1 ± brightness`` and offset in ``±brightness·64``.
-        background_probability: chance of painting a random background over the mask.
-        flip: mirror horizontally with probability 0.5 (off: left / right hands matter).
-    """
-
-    max_rotation: float = 15.0
-    brightness: float = 0.3
-    background_probability: float = 0.5
-    flip: bool = False
-
-    @staticmethod
-    def rotate(image, mask, angle):
-        """Rotates a crop and its background mask by ``angle`` degrees about the centre;
-        the uncovered corners become background."""
-        import cv2
-
-        size = image.shape[0]
-        matrix = cv2.getRotationMatrix2D((size / 2 - 0.5, size / 2 - 0.5), float(angle), 1.0)
-        image = cv2.warpAffine(image, matrix, (size, size), flags=cv2.INTER_LINEAR, borderValue=0)
-        mask = cv2.warpAffine(mask.astype("uint8"), matrix, (size, size), flags=cv2.INTER_NEAREST, borderValue=1) > 0
-        return image, mask
-
-    def __call__(self, image, mask, rng):
-        """Returns the augmented ``(S, S, 3)`` uint8 crop."""
-        size = image.shape[0]
-        if self.max_rotation > 0:
-            image, mask = self.rotate(image, mask, rng.uniform(-self.max_rotation, self.max_rotation))
-        if mask.any() and rng.random() < self.background_probability:
-            image = np.where(mask[..., None], random_background(size, rng), image)
-        if self.brightness > 0:
-            gain = rng.uniform(1 - self.brightness, 1 + self.brightness)
-            offset = rng.uniform(-self.brightness, self.brightness) * 64
-            image = np.clip(image.astype("float32") * gain + offset, 0, 255).astype("uint8")
-        if self.flip and rng.random() < 0.5:
-            image = image[:, ::-1]
-        return np.ascontiguousarray(image)
-
-
-def random_background(size, rng):
-    """A random ``(size, size, 3)`` uint8 background: solid colour, smooth colour noise
-    or a linear gradient between two colours."""
-    import cv2
-
-    kind = rng.integers(3)
-    if kind == 0:
-        return np.broadcast_to(rng.integers(0, 256, 3, dtype=np.uint8), (size, size, 3)).copy()
-    if kind == 1:
-        coarse = rng.integers(0, 256, (max(2, size // 16), max(2, size // 16), 3), dtype=np.uint8)
-        return cv2.resize(coarse, (size, size), interpolation=cv2.INTER_CUBIC)
-    start, stop = rng.uniform(0, 255, 3), rng.uniform(0, 255, 3)
-    direction = rng.uniform(-1, 1, 2)
-    yy, xx = np.mgrid[0:size, 0:size] / max(size - 1, 1)
-    weight = direction[0] * xx + direction[1] * yy
-    weight = (weight - weight.min()) / max(float(np.ptp(weight)), 1e-6)
-    return (start + weight[..., None] * (stop - start)).astype("uint8")
-
-
-def _dataset_class():
-    import keras
-
-    class StaticCropDataset(keras.utils.PyDataset):
-        """Batches ``(images float32 in [0, 1], labels int32)`` read lazily from a source."""
-
-        def __init__(self, source, indices, batch_size, size, augmentation=None, shuffle=False, seed=0, workers=2,
-                     full_batches=None):
-            # batches are read and augmented by `workers` threads ahead of the training step (the decoding
-            # and augmentation release the GIL); each batch draws from its own generator, seeded by
-            # (seed, epoch, batch), so the result does not depend on which thread made it.
-            # full_batches: "drop" leaves out the last partial batch (training: shuffled anew each epoch),
-            # "pad" fills it with zero images (prediction: slice the outputs); either way every call has
-            # the same shape and Keras traces its step function once (a second trace of Inception V3
-            # costs more than the step itself)
-            super().__init__(workers=int(workers), use_multiprocessing=False)
-            self.source, self.indices = source, np.asarray(indices, "int64")
-            self.batch_size, self.size = int(batch_size), int(size)
-            self.full_batches = full_batches if len(self.indices) >= self.batch_size or full_batches == "pad" else None
-            self.augmentation, self.shuffle, self.seed = augmentation, shuffle, int(seed)
-            self.epoch = 0
-            self.order = np.random.default_rng([self.seed, 0]).permutation(self.indices) if shuffle else self.indices
-
-        def __len__(self):
-            if self.full_batches == "drop":
-                return len(self.indices) // self.batch_size
-            return math.ceil(len(self.indices) / self.batch_size)
-
-        def __getitem__(self, batch_index):
-            chosen = self.order[batch_index * self.batch_size : (batch_index + 1) * self.batch_size]
-            rng = np.random.default_rng([self.seed, self.epoch, int(batch_index)])
-            rows = self.batch_size if self.full_batches == "pad" else len(chosen)
-            images = np.zeros((rows, self.size, self.size, 3), "float32")
-            labels = np.zeros(rows, "int32")
-            labels[: len(chosen)] = self.source.labels[chosen]
-            for slot, index in enumerate(chosen):
-                image, mask = self.source.load(int(index), self.size)
-                if self.augmentation is not None:
-                    image = self.augmentation(image, mask, rng)
-                images[slot] = image.astype("float32") / 255.0
-            return images, labels
-
-        def on_epoch_end(self):
-            self.epoch += 1
-            if self.shuffle:
-                self.order = np.random.default_rng([self.seed, self.epoch]).permutation(self.indices)
-
-    return StaticCropDataset
-
-
-# ---------------------------------------------------------------------------------------
-# Metrics and reports
-# ---------------------------------------------------------------------------------------
-
-
-@contextlib.contextmanager
-def without_graph_optimizer():
-    """TensorFlow's graph optimizer (grappler) off for the functions first run inside the block.
-
-    Grappler rewrites a traced step before its first run. For Inception V3's train step
-    at 75 px on the 2-core CPU it took 3 s of the 10 s first step and left the steps
-    no faster (0.37 s a batch of 32 either way, ``train_on_batch``), so a run of a few
-    dozen steps is quicker without it. It stays on by default: on a GPU its layout and
-    fusion passes matter. The previous options are restored afterwards.
-    """
-    import tensorflow as tf
-
-    saved = tf.config.optimizer.get_experimental_options()
-    tf.config.optimizer.set_experimental_options({"disable_meta_optimizer": True})
-    try:
-        yield
-    finally:
-        tf.config.optimizer.set_experimental_options({"disable_meta_optimizer": bool(saved.get("disable_meta_optimizer", False))})
-
-
-def _batch_norm_layers(model):
-    import keras
-
-    return [layer for layer in model._flatten_layers() if isinstance(layer, keras.layers.BatchNormalization)]
-
-
-@contextlib.contextmanager
-def override_batch_norm_momentum(model, momentum):
-    """Every BatchNormalization layer of ``model`` uses ``momentum`` inside the block.
-
-    Keras reads the momentum when it traces a step, so the block must hold the ``fit``.
-    Inception V3's 0.99 averages the batch statistics over the last ~100 steps: a
-    detector trained from scratch for a few dozen steps keeps moving statistics that
-    lag far behind its weights and is near chance in inference mode. 0.9 (the last ~10
-    steps) follows them; on the demo's crops it gave 79.0 % held-out accuracy without the
-    recalibration pass, against 71.6 % with 0.99 and the 20-batch pass (seed 7), and it
-    costs nothing. The momentum is restored afterwards, so the saved detector keeps 0.99.
-
-    Args:
-        model: a Keras model.
-        momentum: a number in ``[0, 1)``, or None to leave the layers as they are.
-    """
-    layers = _batch_norm_layers(model)
-    saved = [layer.momentum for layer in layers]
-    try:
-        if momentum is not None:
-            for layer in layers:
-                layer.momentum = float(momentum)
-        yield len(layers)
-    finally:
-        for layer, value in zip(layers, saved):
-            layer.momentum = value
-
-
-#: crops per forward call of the BatchNorm recalibration pass (eager: fewer, larger calls)
-RECALIBRATION_BATCH = 128
-
-
-def recalibrate_batch_norm(model, batches, max_batches: int = 50) -> int:
-    """Re-estimate every BatchNormalization layer's moving statistics ("precise BN").
-
-    Inception V3 trained from scratch for a few hundred steps keeps moving means and
-    variances that lag far behind its weights (momentum 0.99), so in inference mode it
-    can be worse than chance while it is accurate in training mode (measured on the
-    synthetic demo crops: 0.34 -> 0.87 training accuracy in inference mode after this
-    pass). Each batch runs forward in training mode with the momentum set to
-    ``k / (k + 1)``, which makes the moving statistics the exact mean over the batches
-    seen; weights do not change. The momentum is restored afterwards.
-
-    Args:
-        model: a Keras model.
-        batches: a ``keras.utils.PyDataset`` (or sequence) of ``(images, labels)``.
-        max_batches: batches to average over.
-
-    Returns:
-        The number of batches used.
-    """
-    layers = _batch_norm_layers(model)
-    if not layers:
-        return 0
-    used = 0
-    with override_batch_norm_momentum(model, None):  # restores every layer's momentum afterwards
-        for index in range(min(len(batches), int(max_batches))):
-            images = batches[index][0]
-            for layer in layers:
-                layer.momentum = used / (used + 1.0)
-            model(images, training=True)
-            used += 1
-    return used
-
-
 #: the Keras file of the Inception V3 ImageNet weights without the top (what ``weights="imagenet"`` downloads)
 IMAGENET_NOTOP_FILE = "inception_v3_weights_tf_dim_ordering_tf_kernels_notop.h5"
 
 
-def build_detector(input_size, weights=None, **kwargs):
+def build_detector(crop_size, weights=None, **kwargs):
     """:func:`~stadnet_keras.models.static_detector.build_static_detector`, with a one-line
     error when ``weights="imagenet"`` cannot be downloaded (offline).
 
     Args:
-        input_size: crop side ``S``.
+        crop_size: crop side ``S``.
         weights: ``"imagenet"``, None / ``"none"`` or a weights path.
         **kwargs: more :func:`build_static_detector` arguments.
 
@@ -532,7 +315,7 @@ def build_detector(input_size, weights=None, **kwargs):
     from stadnet_keras.models.static_detector import build_static_detector
 
     try:
-        return build_static_detector(input_size=input_size, weights=weights, **kwargs)
+        return build_static_detector(crop_size=crop_size, weights=weights, **kwargs)
     except Exception as error:  # keras.utils.get_file raises a bare Exception("URL fetch failure ...")
         if weights != "imagenet" or not ("URL fetch failure" in str(error) or isinstance(error, OSError)):
             raise
@@ -548,7 +331,7 @@ def build_detector(input_size, weights=None, **kwargs):
 def train_static_detector(
     data,
     out,
-    input_size=224,
+    crop_size=CROP_SIZE,
     weights="imagenet",
     epochs=10,
     batch_size=32,
@@ -560,14 +343,15 @@ def train_static_detector(
     max_rotation=15.0,
     brightness=0.3,
     background_probability=0.5,
-    embedding_dim=1024,
-    dropout=0.5,
+    embedding_dim=EMBEDDING_DIM,
+    dropout=STATIC_DROPOUT,
     verbose="auto",
     run_eagerly=False,
     bn_recalibration_batches=50,
     frame_stride=1,
     batch_norm_momentum=None,
     graph_optimizer=True,
+    **kwargs,
 ):
     """Trains the static detector on an image folder or a features HDF5 (module docs).
 
@@ -575,7 +359,7 @@ def train_static_detector(
         data: ``ROOT`` with one folder of images per class, or a features ``.h5`` file
             with ``static_left`` / ``static_right`` labels.
         out: output folder (created).
-        input_size: crop side ``S`` (≥ 75).
+        crop_size: crop side ``S`` (≥ 75).
         weights: ``"imagenet"``, None / ``"none"`` or a weights path (see
             :func:`build_static_detector`).
         epochs, batch_size, learning_rate: Adam training settings.
@@ -599,19 +383,21 @@ def train_static_detector(
             0.99; :func:`override_batch_norm_momentum`); the saved detector keeps 0.99.
         graph_optimizer: run TensorFlow's graph optimizer (grappler) on the traced steps;
             False skips it (:func:`without_graph_optimizer`).
+        **kwargs: ``input_size``, the old name of ``crop_size``.
 
     Returns:
         The metrics dict written to ``metrics.json``.
 
     Example:
     ```python
-    train_static_detector("photos/", "runs/static", input_size=224, epochs=20)
+    train_static_detector("photos/", "runs/static", crop_size=224, epochs=20)
     ```
     """
     import keras
 
-    from stadnet_keras.training.compiling import FusedAdam, compile_for_fit
-
+    crop_size = kwargs.pop("input_size", crop_size)
+    if kwargs:
+        raise TypeError(f"train_static_detector() got unexpected keyword arguments. Received: {sorted(kwargs)}")
     out = Path(out)
     verbose = keras_verbosity(verbose)
     if int(epochs) < 1 or int(batch_size) < 1:
@@ -632,7 +418,7 @@ def train_static_detector(
             raise ValueError(f"{source.description}: no training crops after the split. Received: {len(source)} crops")
         keras.utils.set_random_seed(int(seed))
         detector = build_detector(
-            input_size,
+            crop_size,
             weights=weights,
             num_classes=len(source.class_names),
             embedding_dim=embedding_dim,
@@ -648,25 +434,25 @@ def train_static_detector(
             jit_compile=False,
             run_eagerly=bool(run_eagerly),
         )
-        dataset_class = _dataset_class()
+        dataset_class = crop_dataset_class()
         augmentation = (
             Augmentation(max_rotation=max_rotation, brightness=brightness,
                          background_probability=background_probability, flip=flip)
             if augment else None
         )
-        train_data = dataset_class(source, train_indices, batch_size, detector.input_size, augmentation, shuffle=True,
+        train_data = dataset_class(source, train_indices, batch_size, detector.crop_size, augmentation, shuffle=True,
                                    seed=seed, full_batches="drop")
         # validation sees the same 1-in-k frames as training (neighbouring frames are near copies): the final
         # evaluation after the BN pass (metrics.json) and, only with several epochs, the per-epoch check
         # during fit (after one epoch it would repeat the final evaluation)
         valid_strided = every_kth_frame(source, valid_indices, frame_stride)
         monitored = valid_strided if int(epochs) > 1 else []
-        valid_data = dataset_class(source, monitored, batch_size, detector.input_size) if len(monitored) else None
+        valid_data = dataset_class(source, monitored, batch_size, detector.crop_size) if len(monitored) else None
         if verbose:
             kept = "" if len(train_indices) == all_train else f" (1 frame in {int(frame_stride)}: {len(train_indices)} of {all_train})"
             checked = "" if len(valid_strided) == len(valid_indices) else f" ({len(valid_strided)} checked)"
             print(f"train-static: {len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops{checked}, "
-                  f"{len(source.class_names)} classes, {int(detector.input_size)} px, weights {weights or 'none'}; "
+                  f"{len(source.class_names)} classes, {int(detector.crop_size)} px, weights {weights or 'none'}; "
                   f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step{'' if len(train_data) == 1 else 's'}",
                   flush=True)
         # graph_optimizer=False: grappler off for the train and predict steps
@@ -680,13 +466,13 @@ def train_static_detector(
                 per_call = max(int(batch_size), RECALIBRATION_BATCH)
                 recalibrate_batch_norm(
                     detector,
-                    dataset_class(source, train_indices, per_call, detector.input_size, None, shuffle=True, seed=seed + 1),
+                    dataset_class(source, train_indices, per_call, detector.crop_size, None, shuffle=True, seed=seed + 1),
                     math.ceil(int(bn_recalibration_batches) * int(batch_size) / per_call),
                 )
 
             evaluated_on = "validation" if len(valid_indices) else "train"
             eval_indices = valid_strided if len(valid_strided) else valid_indices if len(valid_indices) else train_indices
-            eval_data = dataset_class(source, eval_indices, batch_size, detector.input_size, full_batches="pad")
+            eval_data = dataset_class(source, eval_indices, batch_size, detector.crop_size, full_batches="pad")
             probabilities = classifier.predict(eval_data, verbose=0)[: len(eval_indices)]
         true_labels = source.labels[eval_indices]
         predicted = probabilities.argmax(axis=-1)
@@ -716,7 +502,7 @@ def train_static_detector(
             "confusion_counts": counts.tolist(),
             "confusion_normalised": normalised.tolist(),
             "data": source.description,
-            "input_size": int(detector.input_size),
+            "input_size": int(detector.crop_size),  # the key notebooks and old metrics.json files read
             "weights": None if weights is None else str(weights),
             "epochs": epochs_run,
             "batch_size": int(batch_size),

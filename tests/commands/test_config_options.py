@@ -8,7 +8,7 @@ import pytest
 
 from stadnet_keras.cli import command_parser, main
 from stadnet_keras.commands import train_static
-from stadnet_keras.commands.options import check_crop_size, check_run_crop_size, features_crop_size
+from stadnet_keras.commands.options import check_run_crop_size, features_crop_size
 from stadnet_keras.config import load_config
 
 
@@ -32,21 +32,12 @@ def test_features_crop_size_reads_the_attribute_or_the_crops(tmp_path):
         features_crop_size(tmp_path / "missing.h5")
 
 
-def test_check_crop_size_names_both_values_and_the_fix():
-    check_crop_size(75, "f.h5", 75, "--input-size", "unused")
-    with pytest.raises(ValueError) as error:
-        check_crop_size(75, "f.h5", 224, "--input-size", "leave --input-size unset")
-    message = str(error.value)
-    assert "f.h5: 75-px" in message and "--input-size: 224 px" in message and "leave --input-size unset" in message
-    assert message.endswith("Received: crop size 75, detector input 224") and "\n" not in message
-
-
 def test_train_static_input_size_comes_from_option_config_file_or_crop_size(tmp_path):
     features = _features(tmp_path / "f.h5", 75)
 
     def size(argv):
         args = _parse("train-static", argv + ["--out", str(tmp_path / "out")])
-        return train_static.input_size(args, load_config(args.config, args.overrides))
+        return train_static.detector_crop_size(args, load_config(args.config, args.overrides))
 
     assert size(["--epochs", "0"]) == 224                                   # defaults: prepare.crop_size
     assert size(["--epochs", "0", "--config", "demo"]) == 75                # the demo preset
@@ -86,7 +77,7 @@ def test_train_static_passes_config_values_and_explicit_options_win(tmp_path, mo
                         "--set", "static_detector.run_eagerly=true", "--batch-norm-momentum", "0.8",
                         "--set", "static_detector.graph_optimizer=true"]) == 0
     preset, explicit = calls
-    assert (preset["input_size"], preset["weights"], preset["epochs"], preset["batch_size"]) == (75, None, 1, 32)
+    assert (preset["crop_size"], preset["weights"], preset["epochs"], preset["batch_size"]) == (75, None, 1, 32)
     assert preset["run_eagerly"] is False and preset["learning_rate"] == pytest.approx(1e-3)
     assert (preset["frame_stride"], preset["bn_recalibration_batches"], preset["augment"]) == (2, 0, True)
     assert (preset["batch_norm_momentum"], preset["graph_optimizer"]) == (0.9, False)

@@ -191,7 +191,7 @@ def test_train_on_real_photos_writes_all_outputs(shared_data, tmp_path):
 
     # The saved detector reproduces the reported predictions.
     detector = keras.saving.load_model(out / "static_detector.keras", safe_mode=True)
-    assert detector.class_names == ("call", "four", "none", "rock") and detector.input_size == 75
+    assert detector.class_names == ("call", "four", "none", "rock") and detector.crop_size == 75
     source = FolderSource(photos)
     names = [source.item_name(index) for index in range(len(source))]
     indices = [names.index(item) for item in metrics["evaluated_items"]]
@@ -205,7 +205,7 @@ def test_train_on_real_photos_writes_all_outputs(shared_data, tmp_path):
 def test_train_on_features_file(tmp_path):
     path = tmp_path / "features.h5"
     sizes = write_static_features(path)
-    metrics = train_static_detector(path, tmp_path / "out", input_size=SIZE, weights=None, epochs=1,
+    metrics = train_static_detector(path, tmp_path / "out", crop_size=SIZE, weights=None, epochs=1,
                                     batch_size=32, verbose=0, run_eagerly=True)
     assert metrics["class_names"] == ["fist", "palm", "vee"]
     assert (metrics["num_train"], metrics["num_valid"]) == (sizes["train"], sizes["valid"])
@@ -221,9 +221,9 @@ def test_bad_data(tmp_path):
         handle["left"] = np.zeros((1, 2, SIZE, SIZE, 3), np.uint8)
         handle["right"] = np.zeros((1, 2, SIZE, SIZE, 3), np.uint8)
     with pytest.raises(ValueError, match="static_left.*Received"):
-        train_static_detector(path, tmp_path / "out", input_size=SIZE, weights=None)
+        train_static_detector(path, tmp_path / "out", crop_size=SIZE, weights=None)
     with pytest.raises(FileNotFoundError):
-        train_static_detector(tmp_path / "missing", tmp_path / "out", input_size=SIZE, weights=None)
+        train_static_detector(tmp_path / "missing", tmp_path / "out", crop_size=SIZE, weights=None)
 
 
 def test_recalibrate_batch_norm_sets_moving_statistics_to_the_batch_average():
@@ -292,12 +292,12 @@ def test_train_static_downloads_nothing_by_default(tmp_path, monkeypatch):
 def test_batches_do_not_depend_on_the_thread_or_order_that_reads_them(tmp_path):
     """Each batch draws its augmentation from (seed, epoch, batch): reading batch 1 before
     batch 0, or twice, gives the same pixels; the next epoch draws new ones."""
-    from stadnet_keras.training.static import Augmentation, _dataset_class
+    from stadnet_keras.training.augmentation import Augmentation, crop_dataset_class
 
     path = tmp_path / "features.h5"
     write_static_features(path)
     source = FeaturesSource(path)
-    dataset_class = _dataset_class()
+    dataset_class = crop_dataset_class()
     indices = np.arange(len(source))
 
     def batches(order):
@@ -317,7 +317,7 @@ def test_batches_do_not_depend_on_the_thread_or_order_that_reads_them(tmp_path):
 def test_validation_uses_the_same_frame_stride_as_training(tmp_path):
     path = tmp_path / "features.h5"
     sizes = write_static_features(path)
-    metrics = train_static_detector(path, tmp_path / "out", input_size=SIZE, weights=None, epochs=1, batch_size=32,
+    metrics = train_static_detector(path, tmp_path / "out", crop_size=SIZE, weights=None, epochs=1, batch_size=32,
                                     verbose=0, run_eagerly=True, frame_stride=2, bn_recalibration_batches=0)
     source = FeaturesSource(path)
     frames = [int(item.split(":")[1]) for item in metrics["evaluated_items"]]
@@ -329,12 +329,12 @@ def test_validation_uses_the_same_frame_stride_as_training(tmp_path):
 
 def test_training_batches_are_full_and_prediction_batches_are_padded(tmp_path):
     """Every call has the batch's shape, so Keras traces the step function once."""
-    from stadnet_keras.training.static import _dataset_class
+    from stadnet_keras.training.augmentation import crop_dataset_class
 
     path = tmp_path / "features.h5"
     write_static_features(path)
     source = FeaturesSource(path)
-    dataset_class = _dataset_class()
+    dataset_class = crop_dataset_class()
     indices = np.arange(len(source))
     batch = 4
     assert len(indices) % batch  # a partial last batch exists
@@ -414,8 +414,8 @@ def test_train_static_records_the_short_run_settings_and_rejects_a_bad_momentum(
     path = tmp_path / "features.h5"
     write_static_features(path)
     with pytest.raises(ValueError, match=r"batch_norm_momentum.*\[0, 1\).*Received: batch_norm_momentum=1.0"):
-        train_static_detector(path, tmp_path / "bad", input_size=SIZE, weights=None, batch_norm_momentum=1.0)
-    metrics = train_static_detector(path, tmp_path / "out", input_size=SIZE, weights=None, epochs=1, batch_size=4,
+        train_static_detector(path, tmp_path / "bad", crop_size=SIZE, weights=None, batch_norm_momentum=1.0)
+    metrics = train_static_detector(path, tmp_path / "out", crop_size=SIZE, weights=None, epochs=1, batch_size=4,
                                     verbose=0, run_eagerly=True, bn_recalibration_batches=0,
                                     batch_norm_momentum=0.9, graph_optimizer=False)
     assert (metrics["batch_norm_momentum"], metrics["graph_optimizer"]) == (0.9, False)
