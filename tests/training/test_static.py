@@ -226,6 +226,24 @@ def test_bad_data(tmp_path):
         train_static_detector(tmp_path / "missing", tmp_path / "out", crop_size=SIZE, weights=None)
 
 
+def test_input_size_is_still_accepted_as_the_old_name_of_crop_size(tmp_path, monkeypatch):
+    from stadnet_keras.training import static as static_module
+
+    class Built(Exception):
+        pass
+
+    def fake_build_detector(crop_size, **kwargs):
+        raise Built(crop_size)
+
+    monkeypatch.setattr(static_module, "build_detector", fake_build_detector)
+    path = tmp_path / "features.h5"
+    write_static_features(path)
+    with pytest.raises(Built, match="^80$"):
+        train_static_detector(path, tmp_path / "out", input_size=80, weights=None)
+    with pytest.raises(TypeError, match=r"Received: \['crop_sizes'\]"):
+        train_static_detector(path, tmp_path / "out", crop_sizes=80, weights=None)
+
+
 def test_recalibrate_batch_norm_sets_moving_statistics_to_the_batch_average():
     """Precise BN: after the pass, moving mean / variance = mean of the per-batch statistics."""
     import keras
