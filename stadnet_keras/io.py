@@ -8,6 +8,21 @@ usual permissions (0666 less the umask, not ``mkstemp``'s 0600). NumPy and the s
 library only (no Keras import): models are saved through :func:`atomic_path` by the
 caller's ``model.save``.
 
+**The names of unfinished outputs** (every writer of the package uses these, so
+:func:`leftover_temporaries` recognises what a killed writer left):
+
+=============================================  ==========================================
+name                                           made by
+=============================================  ==========================================
+``.<stem>.<8 random>.tmp<suffix>``             :func:`temporary_beside` (:func:`atomic_path`
+                                               and the writers built on it)
+``.<name>.<8 random>.tmp`` / ``.old``          :func:`temporary_directory_beside` (a folder
+                                               being written / one being removed)
+``OUT.partial``                                :func:`partial_path`: the journal of a
+                                               *resumable* writer, continued by the next run
+                                               (never removed as a leftover)
+=============================================  ==========================================
+
 Example:
 >>> with atomic_path("out/model.keras") as temporary:   # doctest: +SKIP
 ...     model.save(temporary)
@@ -20,6 +35,7 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -36,12 +52,54 @@ def publish(temporary, path) -> None:
 
 
 def temporary_beside(path) -> Path:
-    """Create and return a fresh hidden temporary file beside ``path`` (same suffix)."""
+    """Create and return a fresh hidden temporary file beside ``path`` (same suffix).
+
+    Example:
+    >>> temporary_beside("out/features.h5")   # doctest: +SKIP
+    PosixPath('out/.features.k2j4_x9a.tmp.h5')
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
     os.close(handle)
     return Path(temporary)
+
+
+def temporary_directory_beside(path, suffix: str = ".tmp") -> Path:
+    """Create and return a fresh hidden folder ``.<name>.<8 random>.tmp`` (or ``.old``) beside ``path``.
+
+    Args:
+        path: the output folder it stands for; parent folders are created.
+        suffix: ``".tmp"`` (a folder being written) or ``".old"`` (one moved aside to be removed).
+    """
+    if suffix not in (".tmp", ".old"):
+        raise ValueError(f"`suffix` must be '.tmp' or '.old'. Received: suffix={suffix!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix))
+
+
+def partial_path(path) -> Path:
+    """``OUT.partial``: where a resumable writer keeps an unfinished ``OUT`` (continued by the next run).
+
+    Example:
+    >>> partial_path("out/embeddings.h5")
+    PosixPath('out/embeddings.h5.partial')
+    """
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+def remove_directory(path) -> None:
+    """Remove the folder ``path``: first renamed aside (hidden, ``.old``), then deleted.
+
+    A reader sees the whole folder or none of it, and a kill in the middle leaves a name
+    that :func:`leftover_temporaries` of ``path`` finds.
+    """
+    path = Path(path)
+    trash = temporary_directory_beside(path, ".old")
+    os.replace(path, trash / path.name)
+    shutil.rmtree(trash, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -82,18 +140,15 @@ def atomic_directory(path) -> Iterator[Path]:
     >>> with atomic_directory("out/head.savedmodel") as folder:   # doctest: +SKIP
     ...     model.export(folder)
     """
-    import shutil
-
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    temporary = temporary_directory_beside(path)
     try:
         yield temporary
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(temporary, 0o777 & ~umask)
         if path.exists():
-            old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".old"))
+            old = temporary_directory_beside(path, ".old")
             os.replace(path, old / path.name)
             os.replace(temporary, path)
             shutil.rmtree(old, ignore_errors=True)
@@ -108,12 +163,13 @@ def leftover_temporaries(output) -> list[Path]:
     """Temporary files and folders of interrupted atomic writes of ``output`` (nothing else).
 
     :func:`temporary_beside` names a temporary ``.<stem>.<8 random
-    characters>.tmp<suffix>`` and :func:`atomic_directory`
-    ``.<name>.<8 random characters>.tmp``; a process that holds ``output``'s lock owns
-    every such file beside it (a writer still alive would hold the lock). The 8 characters
-    are those of :mod:`tempfile` (lower-case letters, digits, ``_``), so the temporaries
-    of another output whose name starts alike (``features.shard-1-of-2.h5`` beside
-    ``features.h5``) never match.
+    characters>.tmp<suffix>`` and :func:`temporary_directory_beside`
+    ``.<name>.<8 random characters>.tmp`` / ``.old``; a process that holds ``output``'s
+    lock owns every such file beside it (a writer still alive would hold the lock). The 8
+    characters are those of :mod:`tempfile` (lower-case letters, digits, ``_``), so the
+    temporaries of another output whose name starts alike (``features.shard-1-of-2.h5``
+    beside ``features.h5``) never match. A resumable writer's ``OUT.partial``
+    (:func:`partial_path`) is not a leftover: the next run continues it.
 
     Args:
         output: the output file or folder.
@@ -139,8 +195,6 @@ def leftover_temporaries(output) -> list[Path]:
 
 def remove_paths(paths) -> list[Path]:
     """Remove each file or folder of ``paths`` (a symbolic link itself, never its target); returns them."""
-    import shutil
-
     removed = [Path(path) for path in paths]
     for path in removed:
         if path.is_dir() and not path.is_symlink():

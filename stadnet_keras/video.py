@@ -9,12 +9,11 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import tempfile
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
-from stadnet_keras.io import publish
+from stadnet_keras.io import publish, temporary_beside
 
 
 @dataclasses.dataclass(frozen=True)
@@ -156,9 +155,7 @@ class VideoWriter:
             )
         self.fourcc = FOURCC[suffix]
         self.fps = float(fps)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        handle, self.temporary = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=self.path.suffix)
-        os.close(handle)
+        self.temporary = str(temporary_beside(self.path))  # `.<stem>.<8 random>.tmp<suffix>`: the suffix picks the codec
         self._writer = None
         self.size = None
         self.frames_written = 0

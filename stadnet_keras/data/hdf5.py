@@ -71,7 +71,7 @@ from stadnet_keras.data.crops_codec import (
 )
 from stadnet_keras.data.records import STATIC_CLASS_NAMES
 from stadnet_keras.data.sequences import SEQUENCE_LENGTH, valid_mask
-from stadnet_keras.io import publish, temporary_beside
+from stadnet_keras.io import partial_path, publish, temporary_beside
 
 #: 2: provenance attributes (``dataset``, ``synthetic``, ``split_scheme``, ``crop_size``, ...).
 FORMAT_VERSION = 2
@@ -150,12 +150,6 @@ def embeddings_schema(
 _BIG = 4096
 #: Integer label datasets start at -1 (unknown) instead of 0.
 _LABEL_DATASETS = ("label", "static_left", "static_right", "static_left_label", "static_right_label")
-
-
-def partial_path(path) -> Path:
-    """``OUT.partial``: where a resumable writer keeps an unfinished ``OUT``."""
-    path = Path(path)
-    return path.with_name(path.name + ".partial")
 
 
 class PoseStatistics:

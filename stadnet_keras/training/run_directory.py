@@ -76,7 +76,6 @@ import os
 import re
 import shutil
 import subprocess
-import tempfile
 import time
 import zipfile
 from pathlib import Path
@@ -89,6 +88,7 @@ from stadnet_keras.io import (
     leftover_temporaries,
     publish,
     read_json,
+    remove_directory,
     remove_paths,
     temporary_beside,
 )
@@ -100,8 +100,6 @@ MODEL_ORDER = ("head.keras", "checkpoints/best.keras", "checkpoints/last.keras")
 #: Inputs of a StaDNet head (precomputed embeddings), by name.
 HEAD_INPUTS = ("left_embedding", "right_embedding", "pose")
 _CHECKPOINT_NAME = re.compile(r"^epoch-(\d{4,})$")
-#: temporary folders of `atomic_directory` (`.tmp`) and of pruning (`.old`) of a checkpoint
-_CHECKPOINT_TEMPORARY = re.compile(r"\.epoch-\d{4,}\.[a-z0-9_]{8}\.(tmp|old)")
 
 
 def _reached(step: str) -> None:
@@ -560,9 +558,7 @@ class RunDirectory:
         _reached("state copy")
         for folder in self.checkpoints():
             if folder != target:
-                trash = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".old"))
-                os.replace(folder, trash / folder.name)
-                shutil.rmtree(trash, ignore_errors=True)
+                remove_directory(folder)
         _reached("prune")
         return target
 
@@ -579,8 +575,10 @@ class RunDirectory:
                      self.STATIC_DETECTOR, self.LAST, self.BEST, self.PRETRAIN):
             found.update(leftover_temporaries(self.file(name)))
         folder = self.path / self.CHECKPOINTS
-        if folder.is_dir():
-            found.update(item for item in folder.iterdir() if _CHECKPOINT_TEMPORARY.fullmatch(item.name))
+        if folder.is_dir():  # checkpoint folders being written or removed: `.epoch-NNNN.<8 characters>.tmp` / `.old`
+            named = {item.name[1:].split(".")[0] for item in folder.iterdir() if item.name.startswith(".")}
+            for name in sorted(item for item in named if _CHECKPOINT_NAME.fullmatch(item)):
+                found.update(leftover_temporaries(folder / name))
         return sorted(found)
 
     def clean_temporary(self) -> list[Path]:
