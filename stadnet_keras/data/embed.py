@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stadnet_keras.batching import pad_rows
 from stadnet_keras.data.crops_codec import crop_dataset
 from stadnet_keras.data.hdf5 import SampleFile, embeddings_writer, partial_path
 from stadnet_keras.io import atomic_path, file_sha256 as io_file_sha256
@@ -126,8 +127,7 @@ def embed_frames(detector, images, present=None, batch_size=64):
     scale = 1.0 / 255.0 if images.dtype == np.uint8 else 1.0
     for start in range(0, len(indices), batch_size):
         selected = indices[start : start + batch_size]
-        batch = np.zeros((batch_size, size, size, 3), "float32")
-        batch[: len(selected)] = images[selected].astype("float32") * scale
+        batch = pad_rows(images[selected].astype("float32") * scale, batch_size)
         batch_embeddings, batch_probabilities = _predict_batch(detector, batch)
         embeddings[selected] = batch_embeddings[: len(selected)]
         probabilities[selected] = batch_probabilities[: len(selected)]

@@ -40,8 +40,9 @@ from pathlib import Path
 import keras
 import numpy as np
 
-from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS
+from stadnet_keras.batching import bucket_rows, pad_rows
 from stadnet_keras.io import atomic_path, atomic_write_json
+from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS
 
 #: 8 hidden widths; with 97 inputs the Neck model has ~82 k parameters (~0.35 MB saved).
 DEFAULT_HIDDEN_UNITS = (128, 128, 128, 128, 64, 64, 64, 64)
@@ -259,10 +260,7 @@ class DepthEstimators:
         # are padded to the next power of two (at least 8): videos of any length reuse a
         # handful of traces instead of retracing for every new T.
         rows = x.shape[0]
-        bucket = max(8, 1 << (rows - 1).bit_length())
-        if bucket != rows:
-            x = np.concatenate([x, np.zeros((bucket - rows,) + x.shape[1:], x.dtype)])
-        output = model.predict_on_batch(x)
+        output = model.predict_on_batch(pad_rows(x, bucket_rows(rows)))
         return np.asarray(keras.ops.convert_to_numpy(output), np.float32).reshape(-1)[:rows]
 
     def predict_vectors(self, x_n, x_l, x_r) -> dict[str, np.ndarray]:

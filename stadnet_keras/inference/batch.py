@@ -35,6 +35,7 @@ from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
+from stadnet_keras.batching import pad_rows
 from stadnet_keras.data.records import VIDEO_SUFFIXES
 
 STATUSES = ("ok", "failed")
@@ -269,19 +270,6 @@ class ResultsFile:
 
 
 # --------------------------------------------------------------------------- prediction
-def pad_rows(array: np.ndarray, rows: int) -> np.ndarray:
-    """``array`` with zero rows appended on axis 0 up to ``rows`` (unchanged when it has as many).
-
-    Example:
-    >>> pad_rows(np.ones((2, 3)), 4).sum(axis=1).tolist()
-    [3.0, 3.0, 0.0, 0.0]
-    """
-    missing = int(rows) - array.shape[0]
-    if missing <= 0:
-        return array
-    return np.concatenate([array, np.zeros((missing,) + array.shape[1:], array.dtype)])
-
-
 class FixedBatchDetector:
     """A static detector called with ``chunk`` crops every time (inputs padded with zeros, outputs cut back).
 

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from stadnet_keras import figures, metrics as metrics_lib
+from stadnet_keras.batching import pad_rows
 from stadnet_keras.io import atomic_path, atomic_write_text
 from stadnet_keras.training.progress import keras_verbosity
 
@@ -389,15 +390,15 @@ def _dataset_class():
         def __getitem__(self, batch_index):
             chosen = self.order[batch_index * self.batch_size : (batch_index + 1) * self.batch_size]
             rng = np.random.default_rng([self.seed, self.epoch, int(batch_index)])
-            rows = self.batch_size if self.full_batches == "pad" else len(chosen)
-            images = np.zeros((rows, self.size, self.size, 3), "float32")
-            labels = np.zeros(rows, "int32")
-            labels[: len(chosen)] = self.source.labels[chosen]
+            images = np.zeros((len(chosen), self.size, self.size, 3), "float32")
+            labels = self.source.labels[chosen].astype("int32")
             for slot, index in enumerate(chosen):
                 image, mask = self.source.load(int(index), self.size)
                 if self.augmentation is not None:
                     image = self.augmentation(image, mask, rng)
                 images[slot] = image.astype("float32") / 255.0
+            if self.full_batches == "pad":
+                return pad_rows(images, self.batch_size), pad_rows(labels, self.batch_size)
             return images, labels
 
         def on_epoch_end(self):
