@@ -588,7 +588,7 @@ display(Markdown("**Caveat:** different units (the paper: relative, not metric; 
     """),
     code("""
 from stadnet_keras.depth.synthetic import generate_depth_pairs
-from stadnet_keras.depth.train import load_pairs, regression_metrics
+from stadnet_keras.training.depth import load_pairs, regression_metrics
 
 TARGETS = {"neck": "neck_depth", "left": "left_hand_depth", "right": "right_hand_depth"}
 INPUTS = {"neck": "x_n", "left": "x_l", "right": "x_r"}

@@ -1,7 +1,7 @@
 """``stadnet train-depth``: train the depth estimators f_n, f_l, f_r.
 
 The data sources, the split and the outputs are described in
-:mod:`stadnet_keras.depth.train`.
+:mod:`stadnet_keras.training.depth`.
 
 Example:
     ``stadnet train-depth --synthetic 120000 --out weights/depth --seed 0``
@@ -63,7 +63,7 @@ def command_line(args) -> str:
 
 def run(args) -> int:
     """Runs ``stadnet train-depth``; returns the exit status."""
-    from stadnet_keras.depth.train import train_depth_estimators
+    from stadnet_keras.training.depth import train_depth_estimators
     from stadnet_keras.training.progress import keras_verbosity
 
     document = train_depth_estimators(

@@ -5,7 +5,9 @@
   ``project_upper_body``.
 * :mod:`stadnet_keras.depth.estimators` (Keras): ``build_depth_estimator``,
   ``DepthEstimators``, ``load_depth_estimators``.
-* :mod:`stadnet_keras.depth.train`: ``train_depth_estimators`` and ``stadnet train-depth``.
+
+Training them (``train_depth_estimators``, ``stadnet train-depth``) is
+:mod:`stadnet_keras.training.depth`.
 
 Names are imported lazily so that ``import stadnet_keras.depth.synthetic`` does not load
 Keras.
@@ -24,7 +26,6 @@ _EXPORTS = {
     "build_depth_estimator": "estimators",
     "DepthEstimators": "estimators",
     "load_depth_estimators": "estimators",
-    "train_depth_estimators": "train",
 }
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {name: '.' + module for name, module in _EXPORTS.items()})

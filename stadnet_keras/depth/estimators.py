@@ -11,7 +11,7 @@ mean and variance, layer ``input_normalization``) is part of the model, so a sav
 train ``f_n`` and turns a skeleton sequence into three depth series with one batched
 call per model.
 
-Missing joints (the rule used both here and in :mod:`stadnet_keras.depth.train`, so
+Missing joints (the rule used both here and in :mod:`stadnet_keras.training.depth`, so
 the models never have to extrapolate to inputs they were not trained on):
 
 * ``f_n`` needs the Neck and at least two of Nose, RShoulder, LShoulder;

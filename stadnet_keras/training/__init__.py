@@ -6,6 +6,8 @@
 - :mod:`stadnet_keras.training.run_directory` — `RunDirectory`, the run directory that
   `train` writes and evaluation, inference, the notebooks and the benchmarks read.
 - :mod:`stadnet_keras.training.static` — `train_static_detector` (the static hand detector).
+- :mod:`stadnet_keras.training.depth` — `train_depth_estimators` (the depth estimators of
+  :mod:`stadnet_keras.depth`, `stadnet train-depth`).
 
 The `stadnet train` command is :mod:`stadnet_keras.commands.train`.
 
@@ -32,6 +34,7 @@ _EXPORTS = {
     "read_history": "run_directory",
     "RunDirectory": "run_directory",
     "train": "trainer",
+    "train_depth_estimators": "depth",
 }
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {name: '.' + module for name, module in _EXPORTS.items()})

@@ -1,4 +1,4 @@
-"""Train the depth estimators f_n, f_l, f_r: ``stadnet train-depth``.
+"""Train the depth estimators f_n, f_l, f_r (:mod:`stadnet_keras.depth.estimators`): ``stadnet train-depth``.
 
 Two sources of (skeleton, depth) pairs:
 
