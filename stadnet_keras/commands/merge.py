@@ -22,14 +22,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def run(args) -> int:
     """Runs ``stadnet merge``; returns the exit status."""
-    import h5py
-
     from stadnet_keras.commands.options import check_output_file
+    from stadnet_keras.data.hdf5 import open_hdf5
     from stadnet_keras.data.merge import merge_files
 
     check_output_file(args.out, "--out", "features.h5")
     out = merge_files(args.inputs, args.out, wait=args.wait)
-    with h5py.File(out, "r") as handle:
+    with open_hdf5(out, what="merged file") as handle:
         count = handle["label"].shape[0]
     print(f"merge: {len(args.inputs)} files -> {out} ({count} samples)")
     return 0

@@ -69,15 +69,15 @@ def embeddings_provenance(embeddings) -> tuple[str | None, str | None]:
     The detector is ``None`` when the file does not name one or it no longer exists (the
     run then has no detector unless ``data.static_detector`` is set).
     """
-    import h5py
+    from stadnet_keras.data.hdf5 import open_hdf5
 
     paths = [embeddings] if isinstance(embeddings, (str, Path)) else list(embeddings or [])
     if not paths or not Path(paths[0]).is_file():
         return None, None
     try:
-        with h5py.File(paths[0], "r") as handle:
+        with open_hdf5(paths[0], what="embeddings file") as handle:
             detector, features = handle.attrs.get("detector"), handle.attrs.get("source_features")
-    except OSError:
+    except ValueError:
         return None, None  # not an HDF5 file: the trainer says so
     detector, features = _attribute_text(detector), _attribute_text(features)
     if detector and not Path(detector).is_file():

@@ -15,8 +15,8 @@ otherwise, and for the small per-video columns (``label``, ``length``, ``video``
 values are read and written.
 
 Example:
->>> import h5py  # doctest: +SKIP
->>> with h5py.File("shard-1.h5") as source, h5py.File("merged.h5", "r+") as target:  # doctest: +SKIP
+>>> from stadnet_keras.data.hdf5 import open_hdf5
+>>> with open_hdf5("shard-1.h5") as source, open_hdf5("merged.h5", "r+") as target:  # doctest: +SKIP
 ...     copy_rows(source, target, [0, 1, 2], [10, 11, 12], names=["pose", "left", "right"])
 """
 

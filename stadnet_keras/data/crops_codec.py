@@ -35,8 +35,8 @@ encoded bytes of each crop as they are (:func:`stadnet_keras.data.chunks.copy_ro
 nothing is decoded or re-encoded.
 
 Example:
->>> import h5py  # doctest: +SKIP
->>> with h5py.File("features.h5", "r") as handle:  # doctest: +SKIP
+>>> from stadnet_keras.data.hdf5 import open_hdf5
+>>> with open_hdf5("features.h5", what="features file") as handle:  # doctest: +SKIP
 ...     crops = crop_dataset(handle, "left")        # an h5py dataset (lzf) or a CropView (jpeg / png)
 ...     first_video = crops[0]                      # (T, S, S, 3) uint8, decoded
 """

@@ -57,8 +57,10 @@ import numpy as np
 
 from stadnet_keras.batching import pad_rows
 from stadnet_keras.data.crops_codec import crop_dataset
-from stadnet_keras.data.hdf5 import SampleFile, embeddings_writer, partial_path
-from stadnet_keras.io import atomic_path, file_sha256 as io_file_sha256
+from stadnet_keras.data.hdf5 import open_hdf5
+from stadnet_keras.data.hdf5_reader import SampleFile
+from stadnet_keras.data.hdf5_writer import embeddings_writer
+from stadnet_keras.io import atomic_path, file_sha256 as io_file_sha256, partial_path
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -161,14 +163,12 @@ def _check_partial_fingerprints(partial, wanted: dict) -> None:
     A partial without the attributes (an older version) is continued; an unreadable one is
     removed (a run killed in the middle of a flush): it is started again.
     """
-    import h5py
-
     if not partial.exists():
         return
     try:
-        with h5py.File(partial, "r") as handle:
+        with open_hdf5(partial, what="unfinished embeddings file") as handle:
             stored = {key: handle.attrs.get(key) for key in wanted}
-    except OSError:
+    except ValueError:
         print(f"embed: {partial}: unreadable unfinished file (a run killed while writing it); starting again")
         partial.unlink()
         return
@@ -407,9 +407,7 @@ def zero_stream_copy(embeddings, out, stream: str) -> Path:
 
 
 def _zero_datasets(temporary, embeddings, stream):
-    import h5py
-
-    with h5py.File(temporary, "r+") as handle:
+    with open_hdf5(temporary, "r+", what="embeddings file") as handle:
         names = [name for name in STREAM_DATASETS[stream] if name in handle]
         if not names:
             raise ValueError(f"{embeddings}: no dataset of stream {stream!r}. Received: datasets {sorted(handle.keys())}")

@@ -39,7 +39,7 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from stadnet_keras.data.hdf5 import SampleFile
+from stadnet_keras.data.hdf5_reader import SampleFile
 from stadnet_keras.data.records import stratified_holdout, top_classes
 
 FEATURE_INPUTS = {"left_hand": "left", "right_hand": "right", "pose": "pose"}

@@ -54,15 +54,12 @@ def _holds_detector_weights(path):
     ``inception_v3_..._notop.h5`` or ``backbone.save_weights(...)``)."""
     if str(path).endswith(".keras"):
         return True
-    import h5py
+    from stadnet_keras.data.hdf5 import open_hdf5
 
-    try:
-        with h5py.File(path, "r") as handle:
-            if "layer_names" in handle.attrs:  # legacy (Keras 2) topological weights file
-                return False
-            return "layers" in handle and "functional" in handle["layers"]
-    except OSError as error:
-        raise ValueError(f"{path}: not a readable weights file ({error}). Received: weights={path!r}") from error
+    with open_hdf5(path, what="weights file") as handle:
+        if "layer_names" in handle.attrs:  # legacy (Keras 2) topological weights file
+            return False
+        return "layers" in handle and "functional" in handle["layers"]
 
 
 @keras.saving.register_keras_serializable(package="stadnet_keras")

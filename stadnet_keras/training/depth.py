@@ -59,19 +59,17 @@ INPUTS = {"neck": "x_n", "left": "x_l", "right": "x_r"}
 
 # --------------------------------------------------------------------------- data
 def _read_pairs_file(path: Path) -> dict:
-    import h5py
+    from stadnet_keras.data.hdf5 import open_hdf5, read_errors
 
     if not path.is_file():
         raise FileNotFoundError(f"{path}: pairs file not found. Received: {path}")
     out = {}
-    try:
-        with h5py.File(path, "r") as handle:
-            for key in ("body", "x_n", "x_l", "x_r", *TARGETS.values(), "group"):
-                if key in handle:
+    with open_hdf5(path, what="pairs file") as handle:
+        for key in ("body", "x_n", "x_l", "x_r", *TARGETS.values(), "group"):
+            if key in handle:
+                with read_errors(path, key, "every row"):
                     out[key] = handle[key][()]
-            out["layout"] = str(handle.attrs.get("layout", "paper"))
-    except OSError as error:
-        raise ValueError(f"{path}: expected an HDF5 pairs file. Received: {error}") from None
+        out["layout"] = str(handle.attrs.get("layout", "paper"))
     return out
 
 

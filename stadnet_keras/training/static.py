@@ -167,12 +167,12 @@ class FeaturesSource:
     """Labelled hand crops of a features HDF5 (per-frame ``static_left`` / ``static_right``)."""
 
     def __init__(self, path):
-        import h5py
+        from stadnet_keras.data.hdf5 import open_hdf5
 
         self.path = Path(path)
         if not self.path.is_file():
             raise FileNotFoundError(f"{self.path}: features file not found")
-        with h5py.File(self.path, "r") as handle:
+        with open_hdf5(self.path, what="features file") as handle:
             for name in ("left", "right", "static_left", "static_right"):
                 if name not in handle:
                     raise ValueError(
@@ -227,14 +227,14 @@ class FeaturesSource:
         """Returns ``(image (S, S, 3) uint8 RGB, background mask (S, S) bool)``."""
         with self._opening:
             if self._handle is None:  # opened once; the two crop datasets looked up once (JPEG / PNG decoded)
-                import h5py
-
                 from stadnet_keras.data.crops_codec import crop_dataset
+                from stadnet_keras.data.hdf5 import open_hdf5
 
                 # a whole video's crops are one chunk: with h5py's 1 MiB cache a shuffled batch
                 # decompressed a chunk for every crop (1.6 ms each at 75 px, 51 ms a batch); this
                 # cache keeps the chunks already read, so each is decompressed about once an epoch
-                self._handle = h5py.File(self.path, "r", rdcc_nbytes=CROP_CHUNK_CACHE_BYTES, rdcc_nslots=100_003)
+                self._handle = open_hdf5(self.path, what="features file", cache_bytes=CROP_CHUNK_CACHE_BYTES,
+                                         cache_slots=100_003)
                 self._crops = (crop_dataset(self._handle, "left"), crop_dataset(self._handle, "right"))
         dataset = self._crops[int(self.side[index])]
         image = _resize(np.asarray(dataset[self.sample[index], self.frame[index]]), size)
