@@ -47,7 +47,7 @@ def run(args) -> int:
     """Runs ``stadnet embed``; returns the exit status."""
     import keras
 
-    from stadnet_keras.data.embed import embed_features, file_sha256
+    from stadnet_keras.data.embed import embed_features
     from stadnet_keras.models.static_detector import static_class_names
 
     check_output_file(args.out, "--out", "embeddings.h5")
@@ -66,7 +66,7 @@ def run(args) -> int:
         args.out,
         static_class_names=static_class_names(detector),
         detector_label=str(Path(args.detector).resolve()),
-        detector_fingerprint=file_sha256(args.detector),
+        detector_file=args.detector,
         restart=args.restart,
         wait=args.wait,
         batch_size=given_or(args.batch_size, config.static_detector.embed_batch_size),

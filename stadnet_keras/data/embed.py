@@ -60,7 +60,7 @@ from stadnet_keras.data.crops_codec import crop_dataset
 from stadnet_keras.data.hdf5 import open_hdf5
 from stadnet_keras.data.hdf5_reader import SampleFile
 from stadnet_keras.data.hdf5_writer import embeddings_writer
-from stadnet_keras.io import atomic_path, file_sha256 as io_file_sha256, partial_path
+from stadnet_keras.io import atomic_path, file_sha256, partial_path
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -136,9 +136,18 @@ def embed_frames(detector, images, present=None, batch_size=64):
     return embeddings, probabilities
 
 
-def file_sha256(path) -> str:
-    """``"sha256:<hex>"`` of a file's bytes (the detector a partial embeddings file was started with)."""
-    return f"sha256:{io_file_sha256(path)}"
+def detector_sha256(detector, path=None) -> str:
+    """The ``detector_sha256`` attribute: what identifies the detector a partial embeddings file was started with.
+
+    Args:
+        detector: the loaded static detector.
+        path: the file it was loaded from (``stadnet embed``'s ``--detector``), if any.
+
+    Returns:
+        ``"sha256:<hex>"`` of the file's bytes (:func:`~stadnet_keras.io.file_sha256`),
+        else ``"weights-sha256:<hex>"`` of the loaded weights (:func:`weights_sha256`).
+    """
+    return f"sha256:{file_sha256(path)}" if path is not None else weights_sha256(detector)
 
 
 def weights_sha256(model) -> str:
@@ -227,7 +236,7 @@ def embed_features(
     progress=True,
     static_class_names=None,
     detector_label=None,
-    detector_fingerprint=None,
+    detector_file=None,
     restart=False,
     wait=False,
 ):
@@ -254,9 +263,9 @@ def embed_features(
             (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
         detector_label: how the file names the detector, its ``detector`` provenance
             attribute (default: its model name; ``stadnet embed`` gives the file's path).
-        detector_fingerprint: what identifies the detector's weights, recorded as
-            ``detector_sha256`` (``stadnet embed``: :func:`file_sha256` of the file;
-            default :func:`weights_sha256` of ``detector``).
+        detector_file: the file ``detector`` was loaded from (``stadnet embed``: ``--detector``):
+            its SHA-256 identifies the detector's weights, recorded as ``detector_sha256``
+            (:func:`detector_sha256`; without it, :func:`weights_sha256` of ``detector``).
         restart: discard a partial file of an earlier run instead of continuing it.
         wait: when another run holds ``OUT``'s lock, wait for it (else
             :class:`~stadnet_keras.locks.LockedError`).
@@ -287,11 +296,11 @@ def embed_features(
         raise FileNotFoundError(f"{features_path}: features file not found")
     with OutputLock(out_path, command="embed", wait=wait):
         return _embed_locked(features_path, detector, out_path, batch_size, overwrite, stop_after, samples_per_chunk,
-                             progress, static_class_names, detector_label, detector_fingerprint, restart)
+                             progress, static_class_names, detector_label, detector_file, restart)
 
 
 def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, overwrite, stop_after, samples_per_chunk,
-                  progress, static_class_names, detector_label, detector_fingerprint, restart):
+                  progress, static_class_names, detector_label, detector_file, restart):
     """:func:`embed_features` once ``out_path``'s lock is held."""
     from tqdm.auto import tqdm
 
@@ -318,7 +327,7 @@ def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, ove
     if batch_size < 1:
         raise ValueError(f"`batch_size` must be at least 1. Received: batch_size={batch_size}")
 
-    fingerprints = {"detector_sha256": detector_fingerprint or weights_sha256(detector),
+    fingerprints = {"detector_sha256": detector_sha256(detector, detector_file),
                     "source_fingerprint": features_fingerprint(features_path)}
     _check_partial_fingerprints(partial_path(out_path), fingerprints)
     frames_embedded = frames_absent = 0

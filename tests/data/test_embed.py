@@ -219,3 +219,25 @@ def test_bad_inputs(detector, tmp_path):
     with pytest.raises(FileNotFoundError):
         embed_features(tmp_path / "missing.h5", detector, tmp_path / "out.h5", progress=False)
     assert not (tmp_path / "out.h5").exists() and not (tmp_path / "out.h5.partial").exists()
+
+
+def test_the_detector_fingerprint_keeps_its_stored_format(detector, features, tmp_path):
+    import hashlib
+
+    from stadnet_keras.io import file_sha256
+
+    detector_path = tmp_path / "static_detector.keras"
+    detector_path.write_bytes(b"the bytes of a detector file")
+    digest = hashlib.sha256(b"the bytes of a detector file").hexdigest()
+    assert file_sha256(detector_path) == digest  # the one file hash: plain hex
+    assert embed_module.detector_sha256(detector, detector_path) == f"sha256:{digest}"  # as partial files store it
+    assert embed_module.detector_sha256(detector) == embed_module.weights_sha256(detector)
+    assert embed_module.weights_sha256(detector).startswith("weights-sha256:") and embed_module.file_sha256 is file_sha256
+    out = tmp_path / "embeddings.h5"
+    embed_features(features[0], detector, out, batch_size=4, stop_after=1, progress=False, detector_file=detector_path)
+    with h5py.File(out.with_name(out.name + ".partial"), "r") as handle:
+        assert handle.attrs["detector_sha256"] == f"sha256:{digest}"
+    with pytest.raises(ValueError, match=r"started with another detector.*Received: detector_sha256 weights-sha256:"):
+        embed_features(features[0], detector, out, batch_size=4, progress=False)  # without the file: another identity
+    result = embed_features(features[0], detector, out, batch_size=4, progress=False, detector_file=detector_path)
+    assert result["complete"] and result["done"] == COUNT
