@@ -90,16 +90,15 @@ def embeddings_provenance(embeddings) -> tuple[str | None, str | None]:
 def run(args) -> int:
     """Runs ``stadnet train``; returns the exit status."""
     from stadnet_keras.config import load_config
+    from stadnet_keras.training.run_directory import RunDirectory
 
     run_dir = Path(args.run)
-    config_source = args.config
-    if config_source is None:
-        if not args.resume:
-            raise ValueError("--config is required for a new run (chalearn, praxis, demo or a YAML file). Received: none")
-        config_source = run_dir / "config.yaml"
-        if not config_source.exists():
-            raise ValueError(f"{config_source}: no saved config to resume from. Received: --run {run_dir}")
-    config = load_config(str(config_source), args.overrides)
+    if args.config is not None:
+        config = load_config(str(args.config), args.overrides)
+    elif args.resume:
+        config = RunDirectory(run_dir).config(args.overrides)  # the run's saved config.yaml
+    else:
+        raise ValueError("--config is required for a new run (chalearn, praxis, demo or a YAML file). Received: none")
     if args.progress is not None:
         config.training.verbose = PROGRESS_CHOICES[args.progress]
     if not config.data.static_detector:

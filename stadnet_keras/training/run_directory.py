@@ -405,11 +405,15 @@ class RunDirectory:
         """`RUN/config.yaml` (the resolved config; `stadnet train --config RUN/config.yaml` repeats the run)."""
         return self._existing(self.CONFIG, "the resolved config")
 
-    def config(self):
-        """The run's :class:`~stadnet_keras.config.StaDNetConfig` (`config.yaml`)."""
+    def config(self, overrides=()):
+        """The run's :class:`~stadnet_keras.config.StaDNetConfig` (`config.yaml`), the one reader of it.
+
+        Args:
+            overrides: `key=value` strings applied on top (`stadnet train --resume --set ...`).
+        """
         from stadnet_keras.config import load_config
 
-        return load_config(os.fspath(self.config_path()))
+        return load_config(os.fspath(self.config_path()), overrides)
 
     def data(self, required: bool = True) -> dict:
         """`data.json`: the data the run used (`{}` when absent and not `required`)."""

@@ -83,6 +83,7 @@ def test_every_reader_finds_what_the_trainer_wrote(trained, tmp_path):
     assert run.embeddings() == [embeddings.resolve()]
     assert run.static_detector_path() == run.file("static_detector.keras")
     assert run.config().model.rnn_units == config.model.rnn_units
+    assert run.config(["training.batch_size=3"]).training.batch_size == 3 != config.training.batch_size  # --resume --set
     provenance = run.provenance()
     assert (provenance["seed"], provenance["version"], provenance["command"]) == (config.training.seed, __version__,
                                                                                   "pytest run directory")

@@ -298,6 +298,10 @@ def test_mirrored_strategy_runs_through_the_cli(embeddings, tmp_path, capsys):
     # resuming a finished run does nothing more
     assert stadnet_main(["train", "--run", str(run_dir), "--resume", "--set", "training.verbose=0"]) == 0
     assert sequence(read_history(run_dir / "history.csv")) == [(0, "all")]
+    (run_dir / "config.yaml").unlink()  # --resume reads the run's config through RunDirectory
+    capsys.readouterr()
+    assert stadnet_main(["train", "--run", str(run_dir), "--resume"]) == 2
+    assert f"{run_dir}: no config.yaml (the resolved config" in capsys.readouterr().err
 
 
 def test_bad_inputs_give_clear_errors(embeddings, tmp_path, capsys):
