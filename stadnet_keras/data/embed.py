@@ -55,9 +55,12 @@ from pathlib import Path
 
 import numpy as np
 
+from stadnet_keras.batching import pad_rows
 from stadnet_keras.data.crops_codec import crop_dataset
-from stadnet_keras.data.hdf5 import SampleFile, embeddings_writer, partial_path
-from stadnet_keras.io import atomic_path, file_sha256 as io_file_sha256
+from stadnet_keras.data.hdf5 import open_hdf5
+from stadnet_keras.data.hdf5_reader import SampleFile
+from stadnet_keras.data.hdf5_writer import embeddings_writer
+from stadnet_keras.io import atomic_path, file_sha256, partial_path
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -126,17 +129,25 @@ def embed_frames(detector, images, present=None, batch_size=64):
     scale = 1.0 / 255.0 if images.dtype == np.uint8 else 1.0
     for start in range(0, len(indices), batch_size):
         selected = indices[start : start + batch_size]
-        batch = np.zeros((batch_size, size, size, 3), "float32")
-        batch[: len(selected)] = images[selected].astype("float32") * scale
+        batch = pad_rows(images[selected].astype("float32") * scale, batch_size)
         batch_embeddings, batch_probabilities = _predict_batch(detector, batch)
         embeddings[selected] = batch_embeddings[: len(selected)]
         probabilities[selected] = batch_probabilities[: len(selected)]
     return embeddings, probabilities
 
 
-def file_sha256(path) -> str:
-    """``"sha256:<hex>"`` of a file's bytes (the detector a partial embeddings file was started with)."""
-    return f"sha256:{io_file_sha256(path)}"
+def detector_sha256(detector, path=None) -> str:
+    """The ``detector_sha256`` attribute: what identifies the detector a partial embeddings file was started with.
+
+    Args:
+        detector: the loaded static detector.
+        path: the file it was loaded from (``stadnet embed``'s ``--detector``), if any.
+
+    Returns:
+        ``"sha256:<hex>"`` of the file's bytes (:func:`~stadnet_keras.io.file_sha256`),
+        else ``"weights-sha256:<hex>"`` of the loaded weights (:func:`weights_sha256`).
+    """
+    return f"sha256:{file_sha256(path)}" if path is not None else weights_sha256(detector)
 
 
 def weights_sha256(model) -> str:
@@ -161,14 +172,12 @@ def _check_partial_fingerprints(partial, wanted: dict) -> None:
     A partial without the attributes (an older version) is continued; an unreadable one is
     removed (a run killed in the middle of a flush): it is started again.
     """
-    import h5py
-
     if not partial.exists():
         return
     try:
-        with h5py.File(partial, "r") as handle:
+        with open_hdf5(partial, what="unfinished embeddings file") as handle:
             stored = {key: handle.attrs.get(key) for key in wanted}
-    except OSError:
+    except ValueError:
         print(f"embed: {partial}: unreadable unfinished file (a run killed while writing it); starting again")
         partial.unlink()
         return
@@ -227,7 +236,7 @@ def embed_features(
     progress=True,
     static_class_names=None,
     detector_label=None,
-    detector_fingerprint=None,
+    detector_file=None,
     restart=False,
     wait=False,
 ):
@@ -254,9 +263,9 @@ def embed_features(
             (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
         detector_label: how the file names the detector, its ``detector`` provenance
             attribute (default: its model name; ``stadnet embed`` gives the file's path).
-        detector_fingerprint: what identifies the detector's weights, recorded as
-            ``detector_sha256`` (``stadnet embed``: :func:`file_sha256` of the file;
-            default :func:`weights_sha256` of ``detector``).
+        detector_file: the file ``detector`` was loaded from (``stadnet embed``: ``--detector``):
+            its SHA-256 identifies the detector's weights, recorded as ``detector_sha256``
+            (:func:`detector_sha256`; without it, :func:`weights_sha256` of ``detector``).
         restart: discard a partial file of an earlier run instead of continuing it.
         wait: when another run holds ``OUT``'s lock, wait for it (else
             :class:`~stadnet_keras.locks.LockedError`).
@@ -287,11 +296,11 @@ def embed_features(
         raise FileNotFoundError(f"{features_path}: features file not found")
     with OutputLock(out_path, command="embed", wait=wait):
         return _embed_locked(features_path, detector, out_path, batch_size, overwrite, stop_after, samples_per_chunk,
-                             progress, static_class_names, detector_label, detector_fingerprint, restart)
+                             progress, static_class_names, detector_label, detector_file, restart)
 
 
 def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, overwrite, stop_after, samples_per_chunk,
-                  progress, static_class_names, detector_label, detector_fingerprint, restart):
+                  progress, static_class_names, detector_label, detector_file, restart):
     """:func:`embed_features` once ``out_path``'s lock is held."""
     from stadnet_keras.io import remove_leftover_temporaries
     from stadnet_keras.progress import progress_bar
@@ -317,7 +326,7 @@ def _embed_locked(features_path: Path, detector, out_path: Path, batch_size, ove
     if batch_size < 1:
         raise ValueError(f"`batch_size` must be at least 1. Received: batch_size={batch_size}")
 
-    fingerprints = {"detector_sha256": detector_fingerprint or weights_sha256(detector),
+    fingerprints = {"detector_sha256": detector_sha256(detector, detector_file),
                     "source_fingerprint": features_fingerprint(features_path)}
     _check_partial_fingerprints(partial_path(out_path), fingerprints)
     frames_embedded = frames_absent = 0
@@ -406,9 +415,7 @@ def zero_stream_copy(embeddings, out, stream: str) -> Path:
 
 
 def _zero_datasets(temporary, embeddings, stream):
-    import h5py
-
-    with h5py.File(temporary, "r+") as handle:
+    with open_hdf5(temporary, "r+", what="embeddings file") as handle:
         names = [name for name in STREAM_DATASETS[stream] if name in handle]
         if not names:
             raise ValueError(f"{embeddings}: no dataset of stream {stream!r}. Received: datasets {sorted(handle.keys())}")

@@ -11,6 +11,8 @@
   with :mod:`~stadnet_keras.training.augmentation` (its crops and batches) and
   :mod:`~stadnet_keras.training.batch_norm` (its BatchNorm handling).
 - :mod:`stadnet_keras.training.compiling` — `compile_for_fit`, `FusedAdam`, `without_graph_optimizer`.
+- :mod:`stadnet_keras.training.depth` — `train_depth_estimators` (the depth estimators of
+  :mod:`stadnet_keras.depth`, `stadnet train-depth`).
 
 The `stadnet train` command is :mod:`stadnet_keras.commands.train`.
 
@@ -37,6 +39,7 @@ _EXPORTS = {
     "read_history": "run_directory",
     "RunDirectory": "run_directory",
     "train": "trainer",
+    "train_depth_estimators": "depth",
 }
 
 __getattr__, __dir__, __all__ = lazy_exports(__name__, {name: '.' + module for name, module in _EXPORTS.items()})

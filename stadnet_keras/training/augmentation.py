@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stadnet_keras.batching import pad_rows
+
 
 def background_mask(image, alpha=None):
     """Background pixels of a crop: ``alpha < 128`` when an alpha channel is given, else
@@ -129,15 +131,15 @@ def crop_dataset_class():
         def __getitem__(self, batch_index):
             chosen = self.order[batch_index * self.batch_size : (batch_index + 1) * self.batch_size]
             rng = np.random.default_rng([self.seed, self.epoch, int(batch_index)])
-            rows = self.batch_size if self.full_batches == "pad" else len(chosen)
-            images = np.zeros((rows, self.size, self.size, 3), "float32")
-            labels = np.zeros(rows, "int32")
-            labels[: len(chosen)] = self.source.labels[chosen]
+            images = np.zeros((len(chosen), self.size, self.size, 3), "float32")
+            labels = self.source.labels[chosen].astype("int32")
             for slot, index in enumerate(chosen):
                 image, mask = self.source.load(int(index), self.size)
                 if self.augmentation is not None:
                     image = self.augmentation(image, mask, rng)
                 images[slot] = image.astype("float32") / 255.0
+            if self.full_batches == "pad":
+                return pad_rows(images, self.batch_size), pad_rows(labels, self.batch_size)
             return images, labels
 
         def on_epoch_end(self):
