@@ -44,24 +44,40 @@ LAYOUTS = ("paper", "released")
 CROP_ENCODINGS = ("lzf", "jpeg", "png")
 
 
+def _run_setting(default=None, factory=None):
+    """A field `stadnet prepare` sets from its options and other sections: not a config-file key."""
+    return field(**({"default_factory": factory} if factory else {"default": default}), metadata={"run": True})
+
+
 @dataclass
 class PreparationConfig:
     """How `stadnet prepare` turns videos into a features file (DESIGN §4, §6.2).
 
+    The `prepare` section of a config file (the first eight fields) and the run settings
+    (the rest, not config-file keys), checked together when built (one-line errors naming
+    the key); what changes features is recorded (`data.provenance.preparation_settings`).
+
     Args:
         crop_size: side `S` of the square hand crops, pixels (>= 75, Inception V3's
             minimum). The static detector takes crops of this size unless
-            `static_detector.input_size` says otherwise.
+            `static_detector.input_size` says otherwise. `stadnet prepare --size`.
         sequence_length: frames per clip `T` (symmetric pad / trim).
         layout: 97-d layout of the pose vectors: `paper` or `released`.
         backend: pose backend when a video has no OpenPose JSON (`mediapipe`); also the
             default of `stadnet predict --backend` and `stadnet stream --backend`.
         min_frames: shorter videos fail with `too_short`.
         workers: worker processes of `stadnet prepare`, or `auto` (from the cores and the
-            free memory, `data.prepare.resolve_workers`).
+            free memory, `stadnet_keras.workers.resolve_workers`).
         crop_encoding: how the hand crops are stored: `lzf` (uint8 arrays), `jpeg` or
             `png` (one image per crop, `stadnet_keras.data.crops_codec`).
         jpeg_quality: JPEG quality (1..100) of `crop_encoding: jpeg`.
+        pose_root, static_labels: run settings: roots of OpenPose JSON folders (`None`: the
+            record's `pose_dir` or the backend) and of per-frame static label CSVs; made absolute.
+        depth_weights: run setting: depth estimator folder (`None`: the shipped ones); made absolute.
+        filter, mediapipe: run settings: keyword arguments of the skeleton filter and the backend.
+        person: run setting: whom to follow: `"center"`, `"largest"`, `"left"`, `"right"`, the
+            rank from the image's left, or `None` (full-frame MediaPipe, no choice).
+        embed: run setting of `prepare --embed` (`data.prepare_embed.embed_settings`), else `None`.
     """
 
     crop_size: int = 224
@@ -72,6 +88,16 @@ class PreparationConfig:
     workers: int | str = 1
     crop_encoding: str = "lzf"
     jpeg_quality: int = 90
+    pose_root: Optional[str] = _run_setting()
+    static_labels: Optional[str] = _run_setting()
+    depth_weights: Optional[str] = _run_setting()
+    filter: dict = _run_setting(factory=dict)
+    mediapipe: dict = _run_setting(factory=dict)
+    person: Union[str, int, None] = _run_setting("center")
+    embed: Optional[dict] = _run_setting()
+
+    def __post_init__(self):
+        _check_preparation(self)
 
 
 @dataclass
@@ -280,12 +306,19 @@ class StaDNetConfig:
     training: TrainingConfig = field(default_factory=TrainingConfig)
 
     def to_dict(self) -> dict:
-        """Plain nested dict (tuples as lists), ready for YAML/JSON."""
-        return _to_plain(dataclasses.asdict(self))
+        """Plain nested dict of the config-file keys (tuples as lists), ready for YAML/JSON."""
+        return _to_plain(_config_dict(self))
 
     def to_yaml(self) -> str:
         """The resolved config as YAML text (loads back with `config_from_dict`)."""
         return yaml.safe_dump(self.to_dict(), sort_keys=False)
+
+
+def _config_dict(value):
+    """`dataclasses.asdict` of the config-file keys only."""
+    if dataclasses.is_dataclass(value):
+        return {item.name: _config_dict(getattr(value, item.name)) for item in _config_fields(type(value))}
+    return value
 
 
 def _to_plain(value):
@@ -296,10 +329,15 @@ def _to_plain(value):
     return value
 
 
+def _config_fields(cls):
+    """The fields of a config dataclass that a config file states (not `PreparationConfig`'s run settings)."""
+    return [item for item in dataclasses.fields(cls) if not item.metadata.get("run")]
+
+
 def _leaves(cls, prefix: str = ""):
     """`(dotted key, annotation)` of every leaf field of a config dataclass."""
     hints = typing.get_type_hints(cls)
-    for item in dataclasses.fields(cls):
+    for item in _config_fields(cls):
         kind = hints[item.name]
         if dataclasses.is_dataclass(kind):
             yield from _leaves(kind, f"{prefix}{item.name}.")
@@ -382,7 +420,7 @@ def _build(cls, mapping, prefix: str = ""):
             f"config section {prefix.rstrip('.') or '<root>'!r} expects a mapping. Received: {mapping!r}"
         )
     hints = typing.get_type_hints(cls)
-    names = {item.name for item in dataclasses.fields(cls)}
+    names = {item.name for item in _config_fields(cls)}
     unknown = sorted(set(mapping) - names)
     if unknown:
         key = f"{prefix}{unknown[0]}"
@@ -514,10 +552,13 @@ def _field_value(config, key: str):
     return node
 
 
-def _check_ranges(config: StaDNetConfig) -> None:
-    """One-line `ValueError` for the first numeric field outside its :data:`FIELD_RANGES` range."""
+def _check_ranges(config, section: str = "") -> None:
+    """One-line `ValueError` for the first numeric field outside its :data:`FIELD_RANGES` range
+    (with `section`, e.g. `"prepare."`, only that section's keys, `config` being the section)."""
     for key, allowed in FIELD_RANGES.items():
-        value = _field_value(config, key)
+        if not key.startswith(section):
+            continue
+        value = _field_value(config, key[len(section):])
         if value is None or isinstance(value, str):  # null where Optional; choices (verbose: auto) are checked apart
             continue
         items = [(f"{key}[{index}]", item) for index, item in enumerate(value)] if isinstance(value, tuple) else [(key, value)]
@@ -544,13 +585,12 @@ def _validate(config: StaDNetConfig) -> StaDNetConfig:
         raise ValueError(f"config key 'training.checkpoint.mode' must be max or min. Received: {training.checkpoint.mode!r}")
     if training.verbose not in (0, 1, 2, "auto"):
         raise ValueError(f"config key 'training.verbose' must be 0, 1, 2 or auto. Received: {training.verbose!r}")
-    _validate_pipeline(config)
-    return config
+    return config  # the prepare section checked itself when it was built (_check_preparation)
 
 
-def _validate_pipeline(config: StaDNetConfig) -> None:
-    """Choices of the `prepare` section (its numeric ranges are in :data:`FIELD_RANGES`)."""
-    prepare = config.prepare
+def _check_preparation(prepare: PreparationConfig) -> None:
+    """The one check of a :class:`PreparationConfig`, run when it is built (the run settings' paths made absolute)."""
+    _check_ranges(prepare, "prepare.")
     if isinstance(prepare.workers, str) and prepare.workers != "auto":
         raise ValueError(f"prepare.workers must be an integer >= 1 or auto. Received: {prepare.workers!r}")
     if prepare.layout not in LAYOUTS:
@@ -558,6 +598,10 @@ def _validate_pipeline(config: StaDNetConfig) -> None:
     if prepare.crop_encoding not in CROP_ENCODINGS:
         raise ValueError(f"config key 'prepare.crop_encoding' must be one of {', '.join(CROP_ENCODINGS)}. "
                          f"Received: {prepare.crop_encoding!r}")
+    for name in ("pose_root", "static_labels", "depth_weights"):
+        value = getattr(prepare, name)
+        if value is not None:
+            setattr(prepare, name, str(Path(value).absolute()))
 
 
 def detector_weights(value):
