@@ -14,31 +14,34 @@ sub-folders are kept in the output.
 Resumable: when a video's JSON files are all written, ``extract_pose.done.json`` (fps,
 frame size, frame count, backend settings) is written last, atomically, in its folder; a
 rerun skips videos that have it and redoes any other (a killed run leaves no marker).
-Videos that cannot be read are listed with their reason in ``DIR/failures.csv`` (rewritten
-by every run: it lists the failures of the latest run) instead of stopping the batch. The
-run ends with a summary line and exits non-zero when anything failed.
+Videos that cannot be read are listed in ``DIR/failures.csv`` (the one schema of
+:mod:`stadnet_keras.failures`: ``video,label,split,reason,message``, reasons
+``video_unreadable``, ``duplicate_output`` and ``error``; rewritten by every run: it lists
+the failures of the latest run) instead of stopping the batch. The run ends with a summary
+line and exits non-zero when anything failed.
 
-``--workers N`` runs N processes, each with its own MediaPipe graph.
+``--workers N`` runs N processes, each with its own MediaPipe graph, on the worker runtime
+of :mod:`stadnet_keras.workers`: the longest videos first, thread pools limited, workers
+that end when the command dies (even by ``kill -9``), and a pool rebuilt for the videos
+left when a worker crashes.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
-import multiprocessing
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
+from stadnet_keras.failures import FAILURES_FILE, write_failures
 from stadnet_keras.io import atomic_write_text
 from stadnet_keras.pose.openpose import list_openpose_frames, write_openpose_dir
+from stadnet_keras.workers import longest_first, resolve_workers, run_in_workers
 
 VIDEO_SUFFIXES = (".avi", ".mp4", ".mov", ".mkv", ".webm")
 DONE_MARKER = "extract_pose.done.json"
-FAILURES_FILE = "failures.csv"
 
 
 # --------------------------------------------------------------------------- planning
@@ -105,20 +108,24 @@ def extract_one(video, folder, backend, max_frames: int | None = None, backend_n
     return info
 
 
-def write_failures(path, failures: list[tuple[str, str]]) -> Path:
-    """``video,reason`` CSV (header only when there are none), written atomically."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["video", "reason"])
-    for video, reason in failures:
-        writer.writerow([video, " ".join(str(reason).split())])
-    atomic_write_text(path, buffer.getvalue())
-    return Path(path)
-
-
-def _reason(error: BaseException) -> str:
+def _failure(error: BaseException, video_error: bool = True) -> dict:
+    """The failure of one video: a ``ValueError`` of the backend is an unreadable video
+    (``video_error``), anything else an ``error`` with its type (:mod:`stadnet_keras.failures`)."""
     text = " ".join(str(error).split())
-    return text if isinstance(error, ValueError) else f"{type(error).__name__}: {text}"
+    if video_error and isinstance(error, ValueError):
+        return {"reason": "video_unreadable", "message": text}
+    return {"reason": "error", "message": f"{type(error).__name__}: {text}"}
+
+
+def extract_or_fail(video, folder, backend, max_frames: int | None = None, backend_name: str = "mediapipe") -> dict | None:
+    """:func:`extract_one`, a bad video returned as its failure ``{"reason", "message"}`` (``None``: done)."""
+    try:
+        extract_one(video, folder, backend, max_frames, backend_name)
+        return None
+    except KeyboardInterrupt:
+        raise
+    except Exception as error:  # noqa: BLE001 - every failure is reported, the batch goes on
+        return _failure(error)
 
 
 # --------------------------------------------------------------------------- workers
@@ -138,28 +145,34 @@ def _init_worker() -> None:
         sys.modules["tensorflow"] = None
 
 
-def _worker_extract(video: str, folder: str, backend_name: str, backend_kwargs: dict, max_frames):
+def _worker_extract(item: tuple[str, str], backend_name: str, backend_kwargs: dict, max_frames) -> dict | None:
+    video, folder = item
     try:
         if "backend" not in _WORKER_STATE:
             from stadnet_keras.pose.backends import get_backend
 
             _WORKER_STATE["backend"] = get_backend(backend_name, **backend_kwargs)
-        extract_one(video, folder, _WORKER_STATE["backend"], max_frames, backend_name)
-        return video, None
-    except KeyboardInterrupt:
-        raise
-    except Exception as error:  # noqa: BLE001 - every failure is reported, the batch goes on
-        return video, _reason(error)
+    except Exception as error:  # noqa: BLE001 - the backend cannot start in this worker: reported per video
+        return _failure(error, video_error=False)
+    return extract_or_fail(video, folder, _WORKER_STATE["backend"], max_frames, backend_name)
+
+
+def _done_since(folder, since_ns: int) -> bool:
+    """Whether ``folder``'s done-marker was written at or after ``since_ns`` (this run)."""
+    try:
+        return (Path(folder) / DONE_MARKER).stat().st_mtime_ns >= since_ns
+    except OSError:
+        return False
 
 
 # --------------------------------------------------------------------------- batch
 @dataclass
 class ExtractResult:
-    """Outcome of :func:`extract_videos`: counts and the failures with their reasons."""
+    """Outcome of :func:`extract_videos`: counts and the failures (``video``, ``reason``, ``message``)."""
 
     done: int
     skipped: int
-    failures: list[tuple[str, str]]
+    failures: list[dict]
     failures_path: Path
 
     def summary(self) -> str:
@@ -167,15 +180,17 @@ class ExtractResult:
         return text + (f"; reasons in {self.failures_path}" if self.failures else "")
 
 
-def extract_videos(input_path, out, backend: str = "mediapipe", workers: int = 1, backend_kwargs: dict | None = None,
-                   max_frames: int | None = None, force: bool = False, progress: bool = True) -> ExtractResult:
+def extract_videos(input_path, out, backend: str = "mediapipe", workers: int | str = 1,
+                   backend_kwargs: dict | None = None, max_frames: int | None = None, force: bool = False,
+                   progress: bool = True) -> ExtractResult:
     """Extract every video of ``input_path`` into ``out`` (the module docstring's layout).
 
     Args:
         input_path: a video file, or a folder searched recursively (:func:`find_videos`).
         out: output folder, one sub-folder per video.
         backend: pose backend name (:data:`~stadnet_keras.pose.backends.BACKENDS`).
-        workers: processes, each with its own backend (1: this process).
+        workers: processes, each with its own backend (1: this process), or ``"auto"``
+            (:func:`stadnet_keras.workers.resolve_workers`).
         backend_kwargs: keyword arguments of the backend.
         max_frames: only the first frames of each video.
         force: redo videos that already have their done-marker.
@@ -192,17 +207,20 @@ def extract_videos(input_path, out, backend: str = "mediapipe", workers: int = 1
     """
     from tqdm import tqdm
 
+    started = time.time_ns()
     output = Path(out)
     backend_kwargs = dict(backend_kwargs or {})
     listed = find_videos(input_path)
-    failures: list[tuple[str, str]] = []
+    workers = resolve_workers(workers, len(listed))
+    failures: list[dict] = []
     pending: list[tuple[Path, Path]] = []
     owners: dict[Path, Path] = {}
     skipped = 0
     for video, relative in listed:
         folder = output / relative
         if folder in owners:
-            failures.append((str(video), f"its output folder {folder} is already used by {owners[folder]}; rename one of them"))
+            failures.append({"video": str(video), "reason": "duplicate_output",
+                             "message": f"its output folder {folder} is already used by {owners[folder]}; rename one of them"})
             continue
         owners[folder] = video
         if is_done(folder) and not force:
@@ -212,51 +230,35 @@ def extract_videos(input_path, out, backend: str = "mediapipe", workers: int = 1
 
     done = 0
     bar = tqdm(total=len(listed), initial=skipped, unit="video", desc="extract-pose", file=sys.stderr, disable=not progress)
+
+    def finish(item, failure) -> None:
+        nonlocal done
+        if failure is None:
+            done += 1
+        else:
+            failures.append({"video": str(item[0]), **failure})
+        bar.update(1)
+
     try:
         if pending and workers == 1:
             from stadnet_keras.pose.backends import get_backend
 
             with get_backend(backend, **backend_kwargs) as model:
                 for video, folder in pending:
-                    try:
-                        extract_one(video, folder, model, max_frames, backend)
-                        done += 1
-                    except KeyboardInterrupt:
-                        raise
-                    except Exception as error:  # noqa: BLE001 - reported in failures.csv
-                        failures.append((str(video), _reason(error)))
-                    bar.update(1)
+                    finish((video, folder), extract_or_fail(video, folder, model, max_frames, backend))
         elif pending:
-            context = multiprocessing.get_context("spawn")  # no fork of a process holding threads / graphs
-            with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=context,
-                                     initializer=_init_worker) as pool:
-                futures = {
-                    pool.submit(_worker_extract, str(video), str(folder), backend, backend_kwargs, max_frames): str(video)
-                    for video, folder in pending
-                }
-                try:
-                    for future in as_completed(futures):
-                        try:
-                            video, reason = future.result()
-                        except Exception as error:  # noqa: BLE001 - a worker died (e.g. BrokenProcessPool)
-                            video, reason = futures[future], f"worker process failed: {_reason(error)}"
-                        if reason is None:
-                            done += 1
-                        else:
-                            failures.append((video, reason))
-                        bar.update(1)
-                except KeyboardInterrupt:
-                    for future in futures:
-                        future.cancel()
-                    raise
+            items = [(str(video), str(folder)) for video, folder in longest_first(pending, path=lambda item: item[0])]
+            run_in_workers(items, partial(_worker_extract, backend_name=backend, backend_kwargs=backend_kwargs,
+                                          max_frames=max_frames),
+                           workers, finish, setup=_init_worker, finished=lambda item: _done_since(item[1], started))
     finally:
         bar.close()
         output.mkdir(parents=True, exist_ok=True)
         order = {str(video): number for number, (video, _) in enumerate(listed)}
-        failures.sort(key=lambda item: order.get(item[0], len(order)))
+        failures.sort(key=lambda item: order.get(item["video"], len(order)))
         failures_path = write_failures(output / FAILURES_FILE, failures)
     return ExtractResult(done=done, skipped=skipped, failures=failures, failures_path=failures_path)
 
 
-__all__ = ["DONE_MARKER", "FAILURES_FILE", "VIDEO_SUFFIXES", "ExtractResult", "extract_one", "extract_videos",
-           "find_videos"]
+__all__ = ["DONE_MARKER", "FAILURES_FILE", "VIDEO_SUFFIXES", "ExtractResult", "extract_one", "extract_or_fail",
+           "extract_videos", "find_videos"]

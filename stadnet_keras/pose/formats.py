@@ -268,12 +268,13 @@ def convert_to_openpose(input_path, out, format: str = "auto", fps: float | None
     """
     from stadnet_keras import __version__
     from stadnet_keras.io import atomic_write_text
-    from stadnet_keras.pose.extract import DONE_MARKER, FAILURES_FILE, ExtractResult, is_done, write_failures
+    from stadnet_keras.failures import FAILURES_FILE, write_failures
+    from stadnet_keras.pose.extract import DONE_MARKER, ExtractResult, is_done
     from stadnet_keras.pose.openpose import list_openpose_frames, write_openpose_dir
 
     out = Path(out)
     done = skipped = 0
-    failures: list[tuple[str, str]] = []
+    failures: list[dict] = []
     for source, relative, source_format in find_pose_inputs(input_path, format):
         folder = out / relative
         if is_done(folder) and not force:
@@ -294,7 +295,7 @@ def convert_to_openpose(input_path, out, format: str = "auto", fps: float | None
             atomic_write_text(folder / DONE_MARKER, json.dumps(marker, indent=1))
             done += 1
         except ValueError as error:
-            failures.append((str(source), " ".join(str(error).split())))
+            failures.append({"video": str(source), "reason": "pose_invalid", "message": " ".join(str(error).split())})
     out.mkdir(parents=True, exist_ok=True)
     return ExtractResult(done, skipped, failures, write_failures(out / FAILURES_FILE, failures))
 

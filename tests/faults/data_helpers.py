@@ -59,6 +59,42 @@ def toy_detector(size=8, seed=0):
     return keras.Model(inputs, {"embedding": embedding, "static_gesture": static}, name="toy")  # one name: a retrained file
 
 
+def is_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie or a missing process does not)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+    return state not in ("Z", "X")
+
+
+def check_workers_end_with_parent(parent, busy: Path, count: int = 2, timeout: float = 90.0) -> None:
+    """Once ``count`` workers of ``parent`` each left a file ``busy/<pid>[.suffix]``, ``kill -9`` the
+    parent: its workers must be gone 5 s later. The parent and any survivor are killed in the end."""
+    import os
+    import signal
+
+    workers = []
+    try:
+        if not wait_until(lambda: len(list(busy.iterdir())) >= count, timeout=timeout):
+            parent.kill()
+            error = parent.communicate()[1] or b""
+            raise AssertionError(f"no {count} busy workers after {timeout} s: "
+                                 f"{error.decode() if isinstance(error, bytes) else error}"[-2000:])
+        workers = [int(path.name.split(".")[0]) for path in busy.iterdir()]
+        assert all(is_alive(pid) for pid in workers)
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        assert wait_until(lambda: not any(is_alive(pid) for pid in workers), timeout=5), \
+            f"workers {[pid for pid in workers if is_alive(pid)]} still running 5 s after their parent was killed"
+    finally:
+        parent.kill()
+        parent.wait()
+        for pid in workers:
+            if is_alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
 def wait_until(condition, timeout=60.0, interval=0.05):
     """Poll ``condition()`` until true; returns its last value."""
     deadline = time.monotonic() + timeout

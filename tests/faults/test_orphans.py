@@ -1,13 +1,12 @@
 """Orphaned workers (issue 16): killing only the parent of ``prepare --workers 2`` ends its workers."""
 
 import os
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from tests.faults.data_helpers import PROJECT, wait_until
+from tests.faults.data_helpers import PROJECT, check_workers_end_with_parent
 
 PARENT = """
 import sys
@@ -34,31 +33,9 @@ class SlowDepth:
         raise AssertionError("a worker outlived the test")
 
 
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return False
-    return state not in ("Z", "X")
-
-
 def test_workers_end_when_the_parent_is_killed(tmp_path):
     busy = tmp_path / "busy"
     busy.mkdir()
     parent = subprocess.Popen([sys.executable, "-c", PARENT, str(tmp_path / "set"), str(tmp_path / "features.h5"),
                                str(busy)], cwd=PROJECT, stderr=subprocess.PIPE)
-    workers = []
-    try:
-        assert wait_until(lambda: len(list(busy.iterdir())) >= 2, timeout=90), parent.stderr.read1().decode()[-2000:]
-        workers = [int(path.name) for path in busy.iterdir()]
-        assert all(_alive(pid) for pid in workers)
-        os.kill(parent.pid, signal.SIGKILL)
-        parent.wait()
-        assert wait_until(lambda: not any(_alive(pid) for pid in workers), timeout=5), \
-            f"workers {[pid for pid in workers if _alive(pid)]} still running 5 s after their parent was killed"
-    finally:
-        parent.kill()
-        parent.wait()
-        for pid in workers:
-            if _alive(pid):
-                os.kill(pid, signal.SIGKILL)
+    check_workers_end_with_parent(parent, busy)

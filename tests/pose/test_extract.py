@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from stadnet_keras.cli import main
+from stadnet_keras.failures import FAILURE_COLUMNS, read_failures as read_failures_file
 from stadnet_keras.pose.extract import DONE_MARKER, FAILURES_FILE, find_videos
 from stadnet_keras.pose.openpose import list_openpose_frames, read_openpose_dir
 from stadnet_keras.video import video_info, write_video
@@ -53,10 +54,10 @@ def run_cli(capsys, *argv):
 
 
 def read_failures(out):
+    """The rows of ``out/failures.csv``, in the one schema of every failures file."""
     with open(out / FAILURES_FILE, newline="", encoding="utf-8") as handle:
-        rows = list(csv.reader(handle))
-    assert rows[0] == ["video", "reason"]
-    return rows[1:]
+        assert next(csv.reader(handle)) == list(FAILURE_COLUMNS)
+    return read_failures_file(out / FAILURES_FILE)
 
 
 def snapshot(folder):
@@ -93,7 +94,8 @@ def test_run_failures_and_resume(videos, tmp_path, capsys):
     assert not (out / "sub" / "broken").exists()  # nothing written for a video that failed
     failures = read_failures(out)
     assert len(failures) == 1
-    assert failures[0][0] == str(videos / "sub" / "broken.avi") and "OpenCV cannot open" in failures[0][1]
+    assert failures[0]["video"] == str(videos / "sub" / "broken.avi") and "OpenCV cannot open" in failures[0]["message"]
+    assert (failures[0]["reason"], failures[0]["label"], failures[0]["split"]) == ("video_unreadable", "", "")
 
     # Rerun: both done videos are skipped (files untouched), the broken one fails again.
     before = {relative: snapshot(out / relative) for relative in ("a", "sub/b")}
@@ -146,9 +148,11 @@ def test_single_file_empty_video_and_collisions(videos, tmp_path, capsys):
     shutil.copy(videos / "sub" / "b.mp4", other / "same.mp4")  # same stem, same output folder
     code, stdout, _ = run_cli(capsys, other, "--out", out)
     assert code == 1 and "1 done, 0 skipped (already done), 2 failed" in stdout
-    reasons = dict(read_failures(out))
-    assert "at least 1 decodable frame" in reasons[str(other / "empty.avi")]
-    assert "already used by" in reasons[str(other / "same.mp4")]
+    rows = {row["video"]: row for row in read_failures(out)}
+    assert "at least 1 decodable frame" in rows[str(other / "empty.avi")]["message"]
+    assert "already used by" in rows[str(other / "same.mp4")]["message"]
+    assert rows[str(other / "empty.avi")]["reason"] == "video_unreadable"
+    assert rows[str(other / "same.mp4")]["reason"] == "duplicate_output"
     assert len(list_openpose_frames(out / "same")) == 6  # same.avi, the first by name
 
 
@@ -169,7 +173,7 @@ def test_real_clip_with_two_workers(videos, tmp_path, capsys, shared_data):
     out = tmp_path / "out"
     code, stdout, _ = run_cli(capsys, videos, "--out", out, "--workers", "2", "--max-frames", "8")
     assert code == 1 and "3 done, 0 skipped (already done), 1 failed" in stdout
-    assert [row[0] for row in read_failures(out)] == [str(videos / "sub" / "broken.avi")]
+    assert [row["video"] for row in read_failures(out)] == [str(videos / "sub" / "broken.avi")]
     marker = json.loads((out / "sub" / "M_00001" / DONE_MARKER).read_text())
     assert (marker["frames"], marker["width"], marker["height"]) == (8, 320, 240)
     sequence = read_openpose_dir(out / "sub" / "M_00001", fps=marker["fps"], width=320, height=240)

@@ -64,7 +64,8 @@ def test_convert_to_openpose_writes_readable_folders_and_resumes(tmp_path, input
     out = tmp_path / "out"
     result = convert_to_openpose(source, out, width=WIDTH, height=HEIGHT)
     assert (result.done, result.skipped, len(result.failures)) == (3, 0, 1)
-    assert "broken.json" in result.failures[0][0] and "not a readable JSON file" in result.failures[0][1]
+    assert "broken.json" in result.failures[0]["video"] and "not a readable JSON file" in result.failures[0]["message"]
+    assert result.failures[0]["reason"] == "pose_invalid"
     assert "broken.json" in (out / "failures.csv").read_text()
     for relative, name in (("mm/clip_a", "mmpose"), ("clip_c", "mediapipe-json")):
         written = read_openpose_dir(out / relative, fps=25, width=WIDTH, height=HEIGHT)
