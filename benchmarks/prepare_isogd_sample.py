@@ -44,7 +44,8 @@ def main(argv=None) -> int:
 
     from stadnet_keras.data import isogd
     from stadnet_keras.data.hdf5 import read_all
-    from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+    from stadnet_keras.config import PreparationConfig
+    from stadnet_keras.data.prepare import prepare_dataset
     from stadnet_keras.data.sequences import valid_mask
     from stadnet_keras.render import contact_sheet, save_png
 
@@ -54,7 +55,7 @@ def main(argv=None) -> int:
         return 2
     records = isogd.load_isogd(data)
     out = Path(args.out) / "features.h5"
-    config = PrepareConfig(size=args.size, depth_weights=args.depth_weights)
+    config = PreparationConfig(crop_size=args.size, depth_weights=args.depth_weights)
     started = time.perf_counter()
     result = prepare_dataset(records, out, isogd.CLASS_NAMES, config, workers=args.workers, restart=not args.keep,
                              description={"kind": "isogd", "root": str(data)})

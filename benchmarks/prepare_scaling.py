@@ -69,7 +69,13 @@ def _child(args) -> dict:
     records = isogd.load_isogd(args.data)[: args.videos]
     out = Path(args.out) / "features.h5"
     started = time.perf_counter()
-    result = prepare.prepare_dataset(records, out, isogd.CLASS_NAMES, prepare.PrepareConfig(size=args.size),
+    if hasattr(prepare, "PrepareConfig"):  # an older tree: its own config class
+        config = prepare.PrepareConfig(size=args.size)
+    else:
+        from stadnet_keras.config import PreparationConfig
+
+        config = PreparationConfig(crop_size=args.size)
+    result = prepare.prepare_dataset(records, out, isogd.CLASS_NAMES, config,
                                      workers=args.workers, restart=True, progress=False,
                                      description={"kind": "isogd", "root": str(args.data)})
     wall = time.perf_counter() - started
@@ -196,18 +202,20 @@ def assembly(features, old_prepare=None, scratch=None) -> dict:
 
     from stadnet_keras.data import isogd
     from stadnet_keras.data.hdf5 import read_all
-    from stadnet_keras.data.prepare import PrepareConfig, output_attributes, part_schema
+    from stadnet_keras.config import PreparationConfig
+    from stadnet_keras.data.parts import part_schema
+    from stadnet_keras.data.provenance import output_attributes, preparation_settings
     from stadnet_keras.data.records import VideoRecord
     from stadnet_keras.data.store import FeatureStore, write_part
 
     data = read_all(features)
     count = len(data["video"])
-    config = PrepareConfig(size=int(data["attrs"]["S"]), sequence_length=int(data["attrs"]["T"]))
+    config = PreparationConfig(crop_size=int(data["attrs"]["S"]), sequence_length=int(data["attrs"]["T"]))
     records = [VideoRecord(str(video), int(label), str(split)) for video, label, split in
                zip(data["video"], data["label"], data["split"])]
     samples = [{name: data[name][index] for name in ("pose", "left", "right", "hand_present", "length", "fps")}
                for index in range(count)]
-    schema, description = part_schema(config), {"prepare": config.to_dict(), "source": {}}
+    schema, description = part_schema(config), {"prepare": preparation_settings(config), "source": {}}
     attrs = output_attributes(config, isogd.CLASS_NAMES, description)
     work = Path(scratch or tempfile.mkdtemp(prefix="prepare_assembly_"))
     result = {"videos": count, "load": os.getloadavg()[0]}

@@ -81,10 +81,11 @@ def _synthetic_set(root: Path, videos: int, seed: int = 11):
 
 
 def _prepare(synth, records, out: Path, encoding: str, size: int, **options):
-    from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+    from stadnet_keras.config import PreparationConfig
+    from stadnet_keras.data.prepare import prepare_dataset
 
-    config = PrepareConfig(size=size, pose_root=synth.root / "pose", crop_encoding=encoding, jpeg_quality=90,
-                           embed=options.pop("embed", None))
+    config = PreparationConfig(crop_size=size, pose_root=synth.root / "pose", crop_encoding=encoding, jpeg_quality=90,
+                               embed=options.pop("embed", None))
     return _timed(prepare_dataset, records, out, synth.class_names, config, progress=False, restart=True, **options)
 
 
@@ -108,7 +109,7 @@ def simulate(out: Path, videos: int, embed_videos: int, size: int = 224) -> dict
     """Stages 1-5 of the module docstring on the synthetic set; per-video figures."""
     import keras
 
-    from stadnet_keras.commands.prepare import DetectorFile
+    from stadnet_keras.commands.prepare import static_detector_file
     from stadnet_keras.data.embed import embed_features
     from stadnet_keras.data.merge import merge_files
     from stadnet_keras.models.static_detector import build_static_detector
@@ -131,7 +132,7 @@ def simulate(out: Path, videos: int, embed_videos: int, size: int = 224) -> dict
     keras.utils.set_random_seed(0)
     detector_path = out / "detector.keras"
     build_static_detector(input_size=size, weights=None).save(detector_path)
-    embedder = DetectorFile(detector_path)
+    embedder = static_detector_file(detector_path)
     settings = embedder.settings(64, size)
     subset = records[:embed_videos]
     embedded, wall, cpu = _prepare(synth, subset, out / "embedded.h5", "lzf", size, embed=settings, embedder=embedder)
@@ -194,13 +195,14 @@ def real_clips(out: Path, data: Path, videos: int, size: int = 224) -> dict | No
     """MediaPipe ``prepare`` on real IsoGD clips; the crops' bytes as lzf / png / jpeg and the JPEG PSNR."""
     from stadnet_keras.data import isogd
     from stadnet_keras.data.hdf5 import SampleFileWriter, base_attributes, features_schema, read_all
-    from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+    from stadnet_keras.config import PreparationConfig
+    from stadnet_keras.data.prepare import prepare_dataset
 
     if not (data / "train_list.txt").is_file():
         print(f"no IsoGD sample at {data}: real clips skipped", flush=True)
         return None
     records = isogd.load_isogd(data)[:videos]
-    prepared, wall, cpu = _timed(prepare_dataset, records, out / "real.h5", isogd.CLASS_NAMES, PrepareConfig(size=size),
+    prepared, wall, cpu = _timed(prepare_dataset, records, out / "real.h5", isogd.CLASS_NAMES, PreparationConfig(crop_size=size),
                                  progress=False, restart=True, description={"kind": "isogd", "root": str(data)})
     count = max(prepared.done, 1)
     result = {"videos": prepared.done, "cpu_per_video": cpu / count, "wall_per_video": wall / count,

@@ -1,7 +1,8 @@
 """``stadnet prepare``: videos (+ pose) -> features HDF5 (x_dyn, hand crops).
 
 The per-video pipeline, the work folder, sharding and ``failures.csv`` are described in
-:mod:`stadnet_keras.data.prepare`. Crop size, frames per clip, layout, minimum length,
+:mod:`stadnet_keras.data.prepare`; the data sources in :mod:`stadnet_keras.data.sources`, which
+:func:`load_records` maps the source options onto. Crop size, frames per clip, layout, minimum length,
 workers and the depth weights come from the pipeline config (``--config``, ``--set``,
 sections ``prepare`` and ``depth``) unless given as options here.
 
@@ -13,6 +14,9 @@ Example:
 from __future__ import annotations
 
 import argparse
+import dataclasses
+from functools import partial
+from pathlib import Path
 
 from stadnet_keras.commands.options import (
     add_config_options, add_person_option, add_wait_option, check_output_file, given_or, load_command_config,
@@ -44,6 +48,7 @@ def _holdout(value: str):
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``stadnet prepare``."""
+    from stadnet_keras.data.isogd import SPLITS
     from stadnet_keras.data.records import DEFAULT_HOLDOUT, SPLIT_METHODS
 
     source = parser.add_argument_group("data source (one of)")
@@ -54,7 +59,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="features HDF5 to write (e.g. features.h5)")
     parser.add_argument("--pose-root", help="OpenPose JSON root: <pose-root>/<video path without suffix>/*_keypoints.json (default: MediaPipe)")
     parser.add_argument("--static-labels", help="root of per-frame static labels <root>/<video without suffix>.csv")
-    parser.add_argument("--split", default="official", help="'official' (as listed) or 'paper' (random re-split, seed 7)")
+    parser.add_argument("--split", default="official", choices=SPLITS, help="'official' (as listed) or 'paper' (random re-split, seed 7)")
     own = parser.add_argument_group("splits of --folder / --manifest when the source gives none (no split folders, "
                                     "no split column)")
     own.add_argument("--split-by", choices=SPLIT_METHODS, default="auto",
@@ -99,9 +104,45 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_config_options(parser)
 
 
+def load_records(args):
+    """Records, class names and a description from the data-source options (:func:`~stadnet_keras.data.sources.load_video_source`).
+
+    Raises:
+        ValueError: no source option given (one line naming the options).
+    """
+    from stadnet_keras.data.sources import load_video_source
+
+    if args.isogd:
+        kind, path = "isogd", args.isogd
+    elif args.folder or args.manifest:  # --folder wins, as it always did
+        kind, path = ("folder", args.folder) if args.folder else ("manifest", args.manifest)
+    else:
+        raise ValueError("give a data source: --isogd ROOT, --manifest CSV or --folder ROOT. Received: none")
+    out = Path(args.out)
+    return load_video_source(
+        kind, path, lists=_items(args.lists), manifest_out=out.with_name(out.stem + ".manifest.csv"),
+        split=args.split, classes=args.classes, split_by=args.split_by, holdout=args.holdout, seed=args.split_seed,
+        subject_pattern=args.subject_pattern, top_classes=args.top_classes, only_splits=_items(args.only_splits))
+
+
+def _items(text):
+    """``"a,b"`` -> ``["a", "b"]`` (``None`` stays ``None``)."""
+    return [item for item in text.split(",") if item] if text else None
+
+
+def static_detector_file(path):
+    """The ``--embed`` detector as the workers receive it: the package's ``.keras`` loader and class names."""
+    from stadnet_keras.data.prepare_embed import DetectorFile
+    from stadnet_keras.models.static_detector import static_class_names
+    from stadnet_keras.training.run_directory import load_keras
+
+    return DetectorFile(path, partial(load_keras, what="static detector", kind="detector", compile=True),
+                        static_class_names)
+
+
 def run(args) -> int:
     """Runs ``stadnet prepare``; 1 when a video failed (unless ``--allow-failures``)."""
-    from stadnet_keras.data.prepare import PrepareConfig, load_records, prepare_dataset
+    from stadnet_keras.data.prepare import prepare_dataset
     from stadnet_keras.data.records import split_summary
     from stadnet_keras.pose.backends import BACKENDS
 
@@ -114,20 +155,21 @@ def run(args) -> int:
     records, class_names, description = load_records(args)
     if not records:
         raise ValueError("no videos to prepare after the source, split and class options. Received: 0 records")
-    prepare_config = PrepareConfig(
-        size=given_or(args.size, settings.crop_size), layout=given_or(args.layout, settings.layout),
+    prepare_config = dataclasses.replace(
+        settings, crop_size=given_or(args.size, settings.crop_size), layout=given_or(args.layout, settings.layout),
         sequence_length=given_or(args.sequence_length, settings.sequence_length),
         min_frames=given_or(args.min_frames, settings.min_frames), pose_root=args.pose_root,
         static_labels=args.static_labels, depth_weights=given_or(args.depth_weights, config.depth.weights),
-        person=args.person, crop_encoding=given_or(getattr(args, "crop_encoding", None), settings.crop_encoding),
-        jpeg_quality=given_or(getattr(args, "jpeg_quality", None), settings.jpeg_quality),
+        person=args.person, crop_encoding=given_or(args.crop_encoding, settings.crop_encoding),
+        jpeg_quality=given_or(args.jpeg_quality, settings.jpeg_quality),
     )
     embedder = None
-    if getattr(args, "embed", None):
-        embedder = DetectorFile(args.embed)
-        prepare_config.embed = embedder.settings(config.static_detector.embed_batch_size, prepare_config.size)
+    if args.embed:
+        embedder = static_detector_file(args.embed)
+        embed = embedder.settings(config.static_detector.embed_batch_size, prepare_config.crop_size)
+        prepare_config = dataclasses.replace(prepare_config, embed=embed)
     splits = ", ".join(f"{name} {count}" for name, count in split_summary(records).items())
-    print(f"prepare: {len(records)} videos ({splits}), {len(class_names)} classes, {prepare_config.size}-px crops, "
+    print(f"prepare: {len(records)} videos ({splits}), {len(class_names)} classes, {prepare_config.crop_size}-px crops, "
           f"{prepare_config.sequence_length} frames")
     if description.get("splits"):
         print(f"prepare: splits {description['splits']}" + (f"; written to {description['manifest']}"
@@ -138,51 +180,3 @@ def run(args) -> int:
                              keep_empty=args.keep_empty, wait=args.wait, embedder=embedder)
     print(result.summary())
     return 1 if result.failed and not args.allow_failures else 0
-
-
-class DetectorFile:
-    """The static detector of ``prepare --embed``, as the prepare workers receive it (picklable: a path).
-
-    Args:
-        path: the detector's ``.keras`` file (``stadnet train-static``).
-
-    Example:
-    >>> embedder = DetectorFile("static/static_detector.keras")  # doctest: +SKIP
-    >>> detector = embedder.load()                               # in each worker, once
-    """
-
-    def __init__(self, path):
-        from pathlib import Path
-
-        self.path = str(Path(path).resolve())
-        if not Path(self.path).is_file():
-            raise ValueError(f"{path}: static detector file not found (--embed). Received: a path that does not exist")
-
-    def load(self):
-        """The loaded detector (Keras, the models stage imported here, in the process that calls it; once)."""
-        if getattr(self, "_model", None) is None:
-            import keras
-
-            import stadnet_keras.models.static_detector  # noqa: F401  (registers StaticDetector)
-
-            self._model = keras.saving.load_model(self.path, safe_mode=True)
-        return self._model
-
-    def __getstate__(self):
-        return {"path": self.path}  # a worker loads its own copy
-
-    def settings(self, batch_size: int, crop_size: int) -> dict:
-        """``PrepareConfig.embed`` for this detector (loads it once here to read its widths and classes).
-
-        Raises:
-            ValueError: its input side differs from ``crop_size``.
-        """
-        from stadnet_keras.data.prepare_embed import embed_settings
-        from stadnet_keras.models.static_detector import static_class_names
-
-        detector = self.load()
-        size = int(detector.input_shape[1])
-        if size != int(crop_size):
-            raise ValueError(f"{self.path}: the detector takes {size}-px crops but prepare cuts {crop_size}-px crops; "
-                             f"give --size {size} (or --set prepare.crop_size={size}). Received: crop size {crop_size}")
-        return embed_settings(detector, self.path, static_class_names(detector), batch_size)

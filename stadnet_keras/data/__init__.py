@@ -8,8 +8,14 @@ Modules:
 - :mod:`~stadnet_keras.data.synthetic`: ``stadnet synth``;
 - :mod:`~stadnet_keras.data.sequences`: symmetric pad / trim to 40 frames;
 - :mod:`~stadnet_keras.data.hdf5`: features / embeddings files (writers, readers);
+- :mod:`~stadnet_keras.data.sources`: the data sources of ``stadnet prepare`` (IsoGD, manifest, folder);
 - :mod:`~stadnet_keras.data.prepare`, :mod:`~stadnet_keras.data.merge`: ``stadnet prepare`` / ``merge``;
+- :mod:`~stadnet_keras.data.prepare_video`: one video of ``prepare`` (decode, pose, features, its part);
+- :mod:`~stadnet_keras.data.parts`: ``prepare``'s work folder, part schema and disk meter;
 - :mod:`~stadnet_keras.data.store`: where ``prepare`` puts finished videos (parts, the store, ``OUT``);
+- :mod:`~stadnet_keras.data.shards`, :mod:`~stadnet_keras.data.provenance`: ``--shard i/n``; recorded
+  settings, attributes and provenance;
+- :mod:`~stadnet_keras.data.prepare_embed`: ``prepare --embed``;
 - :mod:`~stadnet_keras.data.chunks`: copying samples between HDF5 files as stored chunks;
 - :mod:`~stadnet_keras.data.readers`: ``tf.data`` readers (the only module importing TensorFlow).
 
@@ -39,7 +45,6 @@ _PUBLIC = {
     "embeddings_writer": "hdf5",
     "read_attributes": "hdf5",
     "check_file": "hdf5",
-    "PrepareConfig": "prepare",
     "prepare_dataset": "prepare",
     "merge_files": "merge",
     "features_dataset": "readers",

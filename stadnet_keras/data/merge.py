@@ -94,7 +94,7 @@ def merge_files(inputs: Sequence, out, compression="inputs", wait: bool = False)
 
 def _merge_locked(paths: list[Path], out: Path, compression) -> Path:
     """:func:`merge_files` once ``out``'s lock is held."""
-    from stadnet_keras.data.prepare import default_failures_path, read_failures, write_failures
+    from stadnet_keras.failures import default_failures_path, read_failures, write_failures
     from stadnet_keras.io import remove_leftover_temporaries
 
     for leftover in (out, default_failures_path(out)):  # what killed merges of this output left

@@ -16,13 +16,13 @@ features file). ``stadnet train --embeddings OUT`` takes it as it is. The values
 through the same model; tested).
 
 Resume, shards and merge work as for features: the detector (path, SHA-256, batch
-size) is part of the prepare settings (``PrepareConfig.embed``), so a rerun with another
+size) is part of the prepare settings (``PreparationConfig.embed``), so a rerun with another
 detector is refused instead of mixing embeddings, and shards of one run merge.
 
 The detector is handed to the workers as a picklable *embedder*: any object whose
-``load()`` returns the loaded Keras model (``stadnet prepare`` gives
-:class:`stadnet_keras.commands.prepare.DetectorFile`; the models stage is not imported
-here). Each worker loads it once.
+``load()`` returns the loaded Keras model, such as :class:`DetectorFile` (its path and a
+picklable loader: the models stage is not imported here, the caller passes the loader
+that registers its layers). Each worker loads it once.
 
 Example:
     ``stadnet prepare --folder clips/ --out embeddings.h5 --embed static/static_detector.keras``
@@ -41,7 +41,7 @@ from stadnet_keras.io import file_sha256
 
 
 def embed_settings(detector, path, class_names: Sequence[str], batch_size: int = 64) -> dict:
-    """``PrepareConfig.embed`` for a loaded detector saved at ``path``.
+    """``PreparationConfig.embed`` for a loaded detector saved at ``path``.
 
     Args:
         detector: the loaded static detector (outputs ``embedding`` and ``static_gesture``).
@@ -72,7 +72,7 @@ def embed_settings(detector, path, class_names: Sequence[str], batch_size: int =
 
 
 def embedded_schema(config) -> dict:
-    """The embeddings schema of parts, store and output of ``prepare --embed`` (``config`` a PrepareConfig)."""
+    """The embeddings schema of parts, store and output of ``prepare --embed`` (``config`` a PreparationConfig)."""
     embed = config.embed
     return embeddings_schema(config.sequence_length, embed["embedding_dim"], embed["num_static"], POSE_DIM,
                              static_labels=bool(config.static_labels))
@@ -112,7 +112,7 @@ class EmbeddingProcessor:
     """A ``VideoProcessor`` whose videos come out as embeddings (one per worker process).
 
     Args:
-        processor: the :class:`~stadnet_keras.data.prepare.VideoProcessor`.
+        processor: the :class:`~stadnet_keras.data.prepare_video.VideoProcessor`.
         embedder: picklable; ``embedder.load()`` returns the static detector (loaded once, on first use).
 
     Raises:
@@ -130,9 +130,9 @@ class EmbeddingProcessor:
         if self._detector is None:
             detector = self.embedder.load()
             size = int(detector.input_shape[1])
-            if size != int(self.config.size):
+            if size != int(self.config.crop_size):
                 raise ValueError(f"{self.config.embed['detector']}: the detector takes {size}-px crops, prepare cuts "
-                                 f"{self.config.size}-px crops; give --size {size}. Received: --size {self.config.size}")
+                                 f"{self.config.crop_size}-px crops; give --size {size}. Received: --size {self.config.crop_size}")
             self._detector = detector
         return self._detector
 
@@ -142,3 +142,54 @@ class EmbeddingProcessor:
 
     def close(self) -> None:
         self.processor.close()
+
+
+class DetectorFile:
+    """The static detector of ``prepare --embed``, as the prepare workers receive it (picklable: a path and a loader).
+
+    Args:
+        path: the detector's ``.keras`` file (``stadnet train-static``).
+        loader: picklable ``loader(path)`` -> the loaded model (a module-level function or a
+            :func:`functools.partial` of one), run once in each process that calls :meth:`load`.
+        class_names_of: ``class_names_of(detector)`` -> the names of its static classes.
+
+    ``stadnet prepare`` gives the package's ``.keras`` loader, which registers the custom
+    layers first, and the models stage's class names
+    (:func:`stadnet_keras.commands.prepare.static_detector_file`).
+
+    Raises:
+        ValueError: no file at ``path``.
+
+    Example:
+    >>> embedder = static_detector_file("static/static_detector.keras")  # doctest: +SKIP
+    >>> detector = embedder.load()                                       # in each worker, once
+    """
+
+    def __init__(self, path, loader, class_names_of):
+        self.path = str(Path(path).resolve())
+        self.loader = loader
+        self.class_names_of = class_names_of
+        if not Path(self.path).is_file():
+            raise ValueError(f"{path}: static detector file not found (--embed). Received: a path that does not exist")
+
+    def load(self):
+        """The loaded detector (in the process that calls it; once)."""
+        if getattr(self, "_model", None) is None:
+            self._model = self.loader(self.path)
+        return self._model
+
+    def __getstate__(self):
+        return {"path": self.path, "loader": self.loader, "class_names_of": self.class_names_of}  # a worker loads its own copy
+
+    def settings(self, batch_size: int, crop_size: int) -> dict:
+        """``PreparationConfig.embed`` for this detector (loads it once here to read its widths and classes).
+
+        Raises:
+            ValueError: its input side differs from ``crop_size``.
+        """
+        detector = self.load()
+        size = int(detector.input_shape[1])
+        if size != int(crop_size):
+            raise ValueError(f"{self.path}: the detector takes {size}-px crops but prepare cuts {crop_size}-px crops; "
+                             f"give --size {size} (or --set prepare.crop_size={size}). Received: crop size {crop_size}")
+        return embed_settings(detector, self.path, self.class_names_of(detector), batch_size)

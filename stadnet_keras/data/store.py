@@ -113,7 +113,7 @@ def write_part(path, arrays: dict, record, schema: dict) -> Path:
 
     Args:
         path: ``OUT.parts/<video id>.h5``.
-        arrays: the padded arrays of :class:`~stadnet_keras.data.prepare.VideoProcessor`
+        arrays: the padded arrays of :class:`~stadnet_keras.data.prepare_video.VideoProcessor`
             (``pose``, ``left``, ``right``, ``hand_present``, ``length``, ``fps`` and the
             optional static labels).
         record: the video's :class:`~stadnet_keras.data.records.VideoRecord`.
@@ -176,7 +176,7 @@ def earlier_rows(path, prepare_settings: dict, schema: dict, fingerprints: dict 
 
     Args:
         path: a published output or a store.
-        prepare_settings: the run's :class:`~stadnet_keras.data.prepare.PrepareConfig` as a dict.
+        prepare_settings: the run's settings (:func:`~stadnet_keras.data.provenance.preparation_settings`).
         schema: the run's features schema.
         fingerprints: ``{video: [size, mtime_ns]}`` of the videos now; rows made from
             another version of their video are left out (default: not checked).

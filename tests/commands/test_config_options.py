@@ -95,6 +95,7 @@ def test_train_static_passes_config_values_and_explicit_options_win(tmp_path, mo
 
 
 def test_prepare_reads_the_prepare_and_depth_sections(tmp_path, monkeypatch):
+    from stadnet_keras.commands import prepare as prepare_command
     from stadnet_keras.data import prepare as prepare_module
     from stadnet_keras.data.records import VideoRecord
 
@@ -110,19 +111,19 @@ def test_prepare_reads_the_prepare_and_depth_sections(tmp_path, monkeypatch):
         seen.update(config=config, workers=workers)
         return Result()
 
-    monkeypatch.setattr(prepare_module, "load_records", lambda args: (
+    monkeypatch.setattr(prepare_command, "load_records", lambda args: (
         [VideoRecord(video="a.avi", label=0, split="train")], ["a"], {"kind": "manifest"}))
     monkeypatch.setattr(prepare_module, "prepare_dataset", fake_prepare)
     base = ["prepare", "--manifest", "m.csv", "--out", str(tmp_path / "f.h5")]
     assert main(base + ["--config", "chalearn", "--set", "depth.weights=" + str(tmp_path / "depth")]) == 0
     config, workers = seen["config"], seen["workers"]
-    assert (config.size, config.sequence_length, config.layout, config.min_frames, workers) == (224, 40, "paper", 5, 4)
+    assert (config.crop_size, config.sequence_length, config.layout, config.min_frames, workers) == (224, 40, "paper", 5, 4)
     assert config.depth_weights == str(tmp_path / "depth")
     assert main(base + ["--config", "demo", "--set", "prepare.sequence_length=16", "--size", "80", "--workers", "2",
                         "--layout", "released"]) == 0
     config, workers = seen["config"], seen["workers"]
-    assert (config.size, config.sequence_length, config.layout, workers) == (80, 16, "released", 2)
-    assert main(base) == 0 and seen["config"].size == 224 and seen["workers"] == 1  # no config: the old defaults
+    assert (config.crop_size, config.sequence_length, config.layout, workers) == (80, 16, "released", 2)
+    assert main(base) == 0 and seen["config"].crop_size == 224 and seen["workers"] == 1  # no config: the old defaults
     assert main(base + ["--set", "prepare.backend=openpose"]) == 2
 
 

@@ -12,7 +12,8 @@ from stadnet_keras.data.crops_codec import (
 from stadnet_keras.data.hdf5 import SampleFile, SampleFileWriter, base_attributes, features_schema, read_all
 from stadnet_keras.data.isogd import load_isogd
 from stadnet_keras.data.merge import merge_files
-from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+from stadnet_keras.config import PreparationConfig
+from stadnet_keras.data.prepare import prepare_dataset
 from tests.data.helpers import BodyScaledDepth
 
 SIZE = 75
@@ -25,8 +26,8 @@ class Interrupted(Exception):
 
 
 def _prepare(synth_set, records, out, encoding, **options):
-    config = PrepareConfig(size=SIZE, pose_root=synth_set.root / "pose", static_labels=synth_set.root / "static_labels",
-                           crop_encoding=encoding, jpeg_quality=QUALITY)
+    config = PreparationConfig(crop_size=SIZE, pose_root=synth_set.root / "pose",
+                               static_labels=synth_set.root / "static_labels", crop_encoding=encoding, jpeg_quality=QUALITY)
     return prepare_dataset(records, out, synth_set.class_names, config, depth_estimators=BodyScaledDepth(),
                            progress=False, **options)
 
@@ -73,8 +74,8 @@ def test_codec_round_trips_and_bad_input():
         check_encoding("jpeg", 101)
     with pytest.raises(ValueError, match="Received: 'webp'"):
         check_encoding("webp")
-    with pytest.raises(ValueError, match="crop encoding"):
-        PrepareConfig(size=SIZE, crop_encoding="webp")
+    with pytest.raises(ValueError, match="prepare.crop_encoding.*Received: 'webp'"):
+        PreparationConfig(crop_size=SIZE, crop_encoding="webp")
 
 
 def test_png_exact_jpeg_bounded_and_smaller(prepared):

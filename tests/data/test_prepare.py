@@ -8,9 +8,13 @@ import pytest
 from stadnet_keras.data.hdf5 import PoseStatistics, check_file, partial_path, read_all
 from stadnet_keras.data.isogd import load_isogd
 from stadnet_keras.data.merge import merge_files
-from stadnet_keras.data.prepare import PrepareConfig, parts_directory, prepare_dataset, read_failures, source_provenance
+from stadnet_keras.config import PreparationConfig
+from stadnet_keras.data.parts import parts_directory
+from stadnet_keras.data.prepare import prepare_dataset
+from stadnet_keras.data.provenance import source_provenance
 from stadnet_keras.data.sequences import valid_mask
 from stadnet_keras.data.synthetic import STATIC_CLASS_NAMES
+from stadnet_keras.failures import read_failures
 from stadnet_keras.video import video_info
 from tests.data.helpers import BodyScaledDepth, CrashOnceDepth
 
@@ -18,9 +22,9 @@ SIZE = 75
 
 
 def _config(synth_set, **overrides):
-    settings = dict(size=SIZE, pose_root=synth_set.root / "pose", static_labels=synth_set.root / "static_labels")
+    settings = dict(crop_size=SIZE, pose_root=synth_set.root / "pose", static_labels=synth_set.root / "static_labels")
     settings.update(overrides)
-    return PrepareConfig(**settings)
+    return PreparationConfig(**settings)
 
 
 def assert_same_file(first, second):
@@ -132,7 +136,7 @@ def test_resume_after_interruption_equals_uninterrupted_run(synth_set, reference
     assert_same_file(out, fresh.out)
     # other settings are refused instead of mixing parts
     with pytest.raises(ValueError, match="size"):
-        prepare_dataset(records, out, synth_set.class_names, _config(synth_set, size=80),
+        prepare_dataset(records, out, synth_set.class_names, _config(synth_set, crop_size=80),
                         depth_estimators=BodyScaledDepth(), progress=False)
 
 
@@ -140,10 +144,11 @@ _KILLED_RUN = """
 import os, signal, sys
 from pathlib import Path
 from stadnet_keras.data.isogd import load_isogd
-from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+from stadnet_keras.config import PreparationConfig
+from stadnet_keras.data.prepare import prepare_dataset
 from tests.data.helpers import BodyScaledDepth
 root, out, names = Path(sys.argv[1]), sys.argv[2], sys.argv[3].split(",")
-config = PrepareConfig(size=75, pose_root=root / "pose", static_labels=root / "static_labels")
+config = PreparationConfig(crop_size=75, pose_root=root / "pose", static_labels=root / "static_labels")
 kill = lambda count: os.kill(os.getpid(), signal.SIGKILL) if count == 3 else None
 prepare_dataset(load_isogd(root), out, names, config, depth_estimators=BodyScaledDepth(), progress=False,
                 on_video_done=kill)
@@ -305,8 +310,7 @@ def test_failures_recorded_and_the_rest_finished(synth_set, tmp_path, capsys):
 def test_cli_sources_classes_and_selection(synth_set, tmp_path):
     import argparse
 
-    from stadnet_keras.commands.prepare import configure_parser
-    from stadnet_keras.data.prepare import load_records
+    from stadnet_keras.commands.prepare import configure_parser, load_records
 
     parser = argparse.ArgumentParser()
     configure_parser(parser)
@@ -345,6 +349,8 @@ def test_cli_sources_classes_and_selection(synth_set, tmp_path):
     assert (given.workers, given.keep_parts) == ("auto", True) and parser.parse_args(["--out", "f", "--workers", "3"]).workers == 3
     with pytest.raises(SystemExit):
         parser.parse_args(["--out", "f.h5", "--workers", "0"])
+    with pytest.raises(SystemExit):  # --split names its choices
+        parser.parse_args(["--out", "f.h5", "--split", "random"])
 
 
 def test_source_provenance_is_stated_from_the_data_source(tmp_path):
@@ -363,40 +369,6 @@ def test_source_provenance_is_stated_from_the_data_source(tmp_path):
     assert source_provenance({}) == {"dataset": "custom", "synthetic": False, "split_scheme": "official"}
 
 
-def test_worker_count_threads_and_order(synth_set, tmp_path):
-    """--workers auto from cores, measured CPU per worker and memory; threads so workers x threads <= cores."""
-    from stadnet_keras.data.prepare import (
-        WORKER_CORES, WORKER_MEMORY, longest_first, resolve_workers, threads_per_worker,
-    )
-    from stadnet_keras.data.records import VideoRecord
-
-    assert WORKER_CORES == 1.15
-    assert resolve_workers("auto", 100, cores=2, memory=64e9) == 2  # round(2 / 1.15) = round(1.74)
-    assert resolve_workers("auto", 100, cores=16, memory=64e9) == 14  # round(13.9)
-    assert resolve_workers("auto", 100, cores=16, memory=3.5 * WORKER_MEMORY) == 3  # memory-bound
-    assert resolve_workers("auto", 5, cores=16, memory=64e9) == 5 and resolve_workers("AUTO", 100, cores=1, memory=None) == 1
-    assert resolve_workers(4, 2) == 2 and resolve_workers("3", 10) == 3 and resolve_workers(8, 0) == 1
-    with pytest.raises(ValueError, match="Received: 'many'"):
-        resolve_workers("many", 3)
-    with pytest.raises(ValueError, match="Received: 0"):
-        resolve_workers(0, 3)
-    assert [threads_per_worker(count, cores=16) for count in (1, 2, 3, 14, 32)] == [16, 8, 5, 1, 1]
-    assert all(count * threads_per_worker(count, cores=cores) <= cores
-               for cores in (1, 2, 3, 8, 16) for count in range(1, cores + 1))
-    # the longest videos are handed out first; unreadable files by size, equal ones in record order
-    for name, size in (("a.avi", 10), ("b.avi", 30), ("c.avi", 20), ("d.avi", 30)):
-        (tmp_path / name).write_bytes(b"x" * size)
-    records = [VideoRecord(name, root=str(tmp_path)) for name in ("a.avi", "b.avi", "c.avi", "d.avi", "missing.avi")]
-    assert [record.video for record in longest_first(records)] == ["b.avi", "d.avi", "c.avi", "a.avi", "missing.avi"]
-    videos = synth_set.records
-    frames = [video_info(record.path).frame_count for record in videos]
-    ordered = longest_first(videos)
-    assert [video_info(record.path).frame_count for record in ordered] == sorted(frames, reverse=True)
-    assert len(set(frames)) > 2  # the order is not the record order by chance
-    assert [record.video for record in longest_first(videos, probe_limit=0)] == [  # beyond the limit: file sizes
-        record.video for record in sorted(videos, key=lambda record: -record.path.stat().st_size)]
-
-
 def test_each_worker_limits_its_thread_pools(synth_set):
     import multiprocessing
     import os
@@ -404,11 +376,12 @@ def test_each_worker_limits_its_thread_pools(synth_set):
 
     import cv2
 
-    from stadnet_keras.data.prepare import _initialise_worker
+    from stadnet_keras.data.prepare_video import setup_worker
+    from stadnet_keras.workers import start_worker
 
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(1, mp_context=context, initializer=_initialise_worker,
-                             initargs=(_config(synth_set).to_dict(), BodyScaledDepth(), 3)) as pool:
+    with ProcessPoolExecutor(1, mp_context=context, initializer=start_worker,
+                             initargs=(3, setup_worker, (_config(synth_set), BodyScaledDepth()))) as pool:
         settings = [pool.submit(os.getenv, name).result()
                     for name in ("TF_NUM_INTRAOP_THREADS", "TF_NUM_INTEROP_THREADS", "OMP_NUM_THREADS")]
         assert settings == ["3", "1", "3"]

@@ -5,11 +5,12 @@ import keras
 import numpy as np
 import pytest
 
-from stadnet_keras.commands.prepare import DetectorFile
+from stadnet_keras.commands.prepare import static_detector_file
+from stadnet_keras.config import PreparationConfig
 from stadnet_keras.data.embed import embed_features
 from stadnet_keras.data.hdf5 import check_file, provenance, read_all
 from stadnet_keras.data.isogd import load_isogd
-from stadnet_keras.data.prepare import PrepareConfig, prepare_dataset
+from stadnet_keras.data.prepare import prepare_dataset
 from tests.data.helpers import BodyScaledDepth
 from tests.keras_helpers import TINY_EMBEDDING_DIM, TINY_IMAGE_SIZE, tiny_static_detector
 
@@ -18,8 +19,8 @@ EMBEDDED = ("left_embedding", "right_embedding", "static_left", "static_right")
 
 
 def _config(synth_set, embed=None):
-    return PrepareConfig(size=TINY_IMAGE_SIZE, pose_root=synth_set.root / "pose",
-                         static_labels=synth_set.root / "static_labels", embed=embed)
+    return PreparationConfig(crop_size=TINY_IMAGE_SIZE, pose_root=synth_set.root / "pose",
+                             static_labels=synth_set.root / "static_labels", embed=embed)
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +30,7 @@ def runs(synth_set, tmp_path_factory):
     keras.utils.set_random_seed(5)
     path = folder / "detector.keras"
     tiny_static_detector(class_names=("p", "q", "r", "s")).save(path)
-    embedder = DetectorFile(path)
+    embedder = static_detector_file(path)
     records = load_isogd(synth_set.root)[:3]
     embedded = prepare_dataset(records, folder / "embedded.h5", synth_set.class_names,
                                _config(synth_set, embedder.settings(BATCH, TINY_IMAGE_SIZE)), embedder=embedder,

@@ -28,9 +28,9 @@ def tiny_set(root, videos_per_class=1):
 
 
 def prepare_config(synth):
-    from stadnet_keras.data.prepare import PrepareConfig
+    from stadnet_keras.config import PreparationConfig
 
-    return PrepareConfig(size=SIZE, sequence_length=8, pose_root=synth.root / "pose")
+    return PreparationConfig(crop_size=SIZE, sequence_length=8, pose_root=synth.root / "pose")
 
 
 def prepare_arguments(synth, out, *extra):

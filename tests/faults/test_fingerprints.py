@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from stadnet_keras.data.isogd import load_isogd
-from stadnet_keras.data.prepare import prepare_dataset, read_failures
+from stadnet_keras.data.prepare import prepare_dataset
+from stadnet_keras.failures import read_failures
 from tests.data.helpers import BodyScaledDepth
 from tests.faults.data_helpers import prepare_config, tiny_set
 
