@@ -22,7 +22,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "stadnet_keras"
 
 STAGES = [
-    {"io", "locks", "video", "config", "metrics", "figures", "exports", "batching", "meters", "parameters", "progress"},
+    {"io", "locks", "video", "config", "metrics", "figures", "exports", "batching", "failures", "meters", "parameters",
+     "progress", "workers"},
     {"pose"},
     {"depth", "hands", "spotting", "render"},
     {"clip"},
