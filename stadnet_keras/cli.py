@@ -15,27 +15,43 @@ name (``stadnet --verbose train ...`` or ``stadnet train ... --verbose``).
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
+from typing import Protocol
 
-#: command -> (module, one-line help)
-COMMANDS = {
-    "extract-pose": ("stadnet_keras.commands.extract_pose", "video(s) -> OpenPose-format JSON per frame (MediaPipe Holistic)"),
-    "synth": ("stadnet_keras.commands.synth", "write the synthetic IsoGD-format data set"),
-    "prepare": ("stadnet_keras.commands.prepare", "videos (+ pose) -> features HDF5 (x_dyn, hand crops)"),
-    "merge": ("stadnet_keras.commands.merge", "merge sharded features files"),
-    "train-depth": ("stadnet_keras.commands.train_depth", "train the depth estimators f_n, f_l, f_r"),
-    "train-static": ("stadnet_keras.commands.train_static", "train the static hand gesture detector"),
-    "embed": ("stadnet_keras.commands.embed", "features HDF5 -> embeddings HDF5 with a static detector"),
-    "train": ("stadnet_keras.commands.train", "train StaDNet (pre-training, transfer, four phases)"),
-    "evaluate": ("stadnet_keras.commands.evaluate", "metrics, tables and figures of a trained run"),
-    "predict": ("stadnet_keras.commands.predict", "recognise gestures in a video"),
-    "stream": ("stadnet_keras.commands.stream", "recognise gestures in a live stream or camera"),
-    "bench": ("stadnet_keras.commands.bench", "run the benchmark suite and write benchmarks/results.md"),
-    "demo": ("stadnet_keras.commands.demo", "the whole pipeline end to end on a small synthetic set (make demo)"),
-    "paper": ("stadnet_keras.commands.paper", "the paper's pipeline on IsoGD or Praxis (make train-chalearn / train-praxis)"),
-    "export": ("stadnet_keras.commands.export", "a trained run as SavedModel, LiteRT/TFLite or ONNX, with a model card"),
-}
+from stadnet_keras.registry import Registry
+
+
+class Command(Protocol):
+    """What a ``stadnet_keras/commands/<name>.py`` module provides."""
+
+    def configure_parser(self, parser: argparse.ArgumentParser) -> None:
+        """Add the command's arguments to ``parser``."""
+
+    def run(self, args: argparse.Namespace) -> int:
+        """Do the work by calling the library; the exit status."""
+
+
+#: command name -> its module (imported only when the command runs) and one-line help
+COMMANDS = Registry("command", Command)
+COMMANDS.register("extract-pose", "stadnet_keras.commands.extract_pose",
+                  help="video(s) -> OpenPose-format JSON per frame (MediaPipe Holistic)")
+COMMANDS.register("synth", "stadnet_keras.commands.synth", help="write the synthetic IsoGD-format data set")
+COMMANDS.register("prepare", "stadnet_keras.commands.prepare", help="videos (+ pose) -> features HDF5 (x_dyn, hand crops)")
+COMMANDS.register("merge", "stadnet_keras.commands.merge", help="merge sharded features files")
+COMMANDS.register("train-depth", "stadnet_keras.commands.train_depth", help="train the depth estimators f_n, f_l, f_r")
+COMMANDS.register("train-static", "stadnet_keras.commands.train_static", help="train the static hand gesture detector")
+COMMANDS.register("embed", "stadnet_keras.commands.embed", help="features HDF5 -> embeddings HDF5 with a static detector")
+COMMANDS.register("train", "stadnet_keras.commands.train", help="train StaDNet (pre-training, transfer, four phases)")
+COMMANDS.register("evaluate", "stadnet_keras.commands.evaluate", help="metrics, tables and figures of a trained run")
+COMMANDS.register("predict", "stadnet_keras.commands.predict", help="recognise gestures in a video")
+COMMANDS.register("stream", "stadnet_keras.commands.stream", help="recognise gestures in a live stream or camera")
+COMMANDS.register("bench", "stadnet_keras.commands.bench", help="run the benchmark suite and write benchmarks/results.md")
+COMMANDS.register("demo", "stadnet_keras.commands.demo",
+                  help="the whole pipeline end to end on a small synthetic set (make demo)")
+COMMANDS.register("paper", "stadnet_keras.commands.paper",
+                  help="the paper's pipeline on IsoGD or Praxis (make train-chalearn / train-praxis)")
+COMMANDS.register("export", "stadnet_keras.commands.export",
+                  help="a trained run as SavedModel, LiteRT/TFLite or ONNX, with a model card")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,8 +64,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"stadnet-keras {__version__}")
     add_log_options(parser)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, (_module, help_text) in COMMANDS.items():
-        subparsers.add_parser(name, help=help_text, add_help=False)
+    for name, entry in COMMANDS.items():
+        subparsers.add_parser(name, help=entry.help, add_help=False)
     return parser
 
 
@@ -78,12 +94,11 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     """``(parser, module)`` of the sub-command ``name``: the parser ``stadnet NAME`` uses.
 
     Raises:
-        KeyError: not a command of :data:`COMMANDS`.
+        ValueError: not a command of :data:`COMMANDS`.
         ModuleNotFoundError: its module cannot be imported.
     """
-    module_name, help_text = COMMANDS[name]
-    module = importlib.import_module(module_name)
-    parser = argparse.ArgumentParser(prog=f"stadnet {name}", description=help_text)
+    module = COMMANDS.get(name)
+    parser = argparse.ArgumentParser(prog=f"stadnet {name}", description=COMMANDS.help(name))
     module.configure_parser(parser)
     add_log_options(parser)
     return parser, module

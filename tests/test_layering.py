@@ -22,7 +22,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "stadnet_keras"
 
 STAGES = [
-    {"io", "locks", "video", "config", "metrics", "figures", "exports"},
+    {"io", "locks", "video", "config", "metrics", "figures", "exports", "registry"},
     {"pose"},
     {"depth", "hands", "spotting", "render"},
     {"clip"},
