@@ -92,7 +92,7 @@ def run(data_dir=DEFAULT_DATA, clips: int = 5, max_frames: int | None = None, sc
         clips: how many clips (sorted by name).
         max_frames: only the first frames of each clip.
         scenes: how many two-person scenes (clips ``2k+1`` and ``2k+2`` side by side).
-        **backend_kwargs: passed to both ``MediaPipeHolisticBackend`` instances (but ``person``).
+        **backend_kwargs: passed to every ``get_backend("mediapipe", ...)`` (but ``person``).
 
     Returns:
         dict with the locked backend's ``median_ms_per_frame``, ``mean_ms_per_frame``,
@@ -106,7 +106,7 @@ def run(data_dir=DEFAULT_DATA, clips: int = 5, max_frames: int | None = None, sc
         region smaller than the frame); ``frames``, ``clips``, ``frame_size``, ``init_s``,
         ``machine``, ``config``.
     """
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.backends import get_backend
     from stadnet_keras.video import read_video
 
     paths = sorted(Path(data_dir).glob("M_*.avi"))
@@ -114,10 +114,10 @@ def run(data_dir=DEFAULT_DATA, clips: int = 5, max_frames: int | None = None, sc
         raise ValueError(f"{data_dir}: no M_*.avi clips to time. Received: an empty or missing folder")
     backend_kwargs.pop("person", None)
     start = time.perf_counter()
-    locked = MediaPipeHolisticBackend(**backend_kwargs)
+    locked = get_backend("mediapipe", **backend_kwargs)
     init_seconds = time.perf_counter() - start
-    full = MediaPipeHolisticBackend(person=None, **backend_kwargs)
-    left = MediaPipeHolisticBackend(person="left", **backend_kwargs)
+    full = get_backend("mediapipe", person=None, **backend_kwargs)
+    left = get_backend("mediapipe", person="left", **backend_kwargs)
     timed = {"locked": [], "full_frame": [], "scene_locked": [], "scene_full_frame": []}
     frame_size = None
     try:

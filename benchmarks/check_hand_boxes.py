@@ -281,14 +281,14 @@ def check_clips(
         size: crop side (does not change the boxes).
         png_dir: where to write overlay PNGs (``None``: none).
         png_clips: how many of the clips get overlay PNGs.
-        backend_kwargs: arguments of ``MediaPipeHolisticBackend`` (default: its defaults,
+        backend_kwargs: arguments of ``get_backend("mediapipe", ...)`` (default: its defaults,
             the person-locked backend).
 
     Returns:
         ``{"summary": ..., "per_clip": {clip: summary}, "seconds": ...}``; the summary
         also holds ``min_clip_inside``, ``min_clip`` and ``clips_below_80``.
     """
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.backends import get_backend
 
     if clips is None:
         clips = [int(p.stem.split("_")[1]) for p in sorted(CLIP_DIR.glob("M_*.avi"))]
@@ -297,7 +297,7 @@ def check_clips(
 
     def factory():
         if "backend" not in backend:
-            backend["backend"] = MediaPipeHolisticBackend(**(backend_kwargs or {}))
+            backend["backend"] = get_backend("mediapipe", **(backend_kwargs or {}))
         return backend["backend"]
 
     config = _backend_config(backend_kwargs)
@@ -341,10 +341,11 @@ def _backend_config(backend_kwargs: dict | None) -> dict:
     """The backend's settings for the cache key, without building a MediaPipe graph."""
     import inspect
 
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.mediapipe_holistic import MediaPipeHolisticBackend
+    from stadnet_keras.pose.person_lock import PersonLock
 
-    defaults = {name: parameter.default for name, parameter in
-                inspect.signature(MediaPipeHolisticBackend.__init__).parameters.items() if name != "self"}
+    defaults = {name: parameter.default for method in (MediaPipeHolisticBackend.__init__, PersonLock.__init__)
+                for name, parameter in inspect.signature(method).parameters.items() if name not in ("self", "backend")}
     return {**defaults, **(backend_kwargs or {})}
 
 

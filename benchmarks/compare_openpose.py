@@ -79,18 +79,18 @@ def run(data_dir=DEFAULT_DATA, clips=CLIPS, max_frames: int | None = None, **bac
         data_dir: folder with ``<clip>.mp4`` and ``<clip>/`` OpenPose JSON.
         clips: clip names.
         max_frames: only the first frames of each clip (None = all).
-        **backend_kwargs: passed to ``MediaPipeHolisticBackend``.
+        **backend_kwargs: passed to ``get_backend("mediapipe", ...)``.
 
     Returns:
         ``{clip: upper_body_agreement(...) + {"ms_per_frame": ...}}`` plus ``"all"``
         (median over the pooled pairs of every clip) and ``"backend"`` (its config).
     """
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.backends import get_backend
 
     data_dir = Path(data_dir)
     results: dict = {}
     pooled_estimates, pooled_references = [], []
-    with MediaPipeHolisticBackend(**backend_kwargs) as backend:
+    with get_backend("mediapipe", **backend_kwargs) as backend:
         results["backend"] = backend.get_config()
         for clip in clips:
             video = data_dir / f"{clip}.mp4"
@@ -98,7 +98,7 @@ def run(data_dir=DEFAULT_DATA, clips=CLIPS, max_frames: int | None = None, **bac
             estimate = backend.extract_video(video, max_frames=max_frames)
             seconds = time.perf_counter() - start
             reference = read_openpose_dir(
-                data_dir / clip, fps=estimate.fps, width=estimate.width, height=estimate.height, person=0
+                data_dir / clip, fps=estimate.fps, width=estimate.width, height=estimate.height, list_index=0
             )[: len(estimate)]
             entry = upper_body_agreement(estimate, reference)
             entry["ms_per_frame"] = 1000.0 * seconds / max(len(estimate), 1)

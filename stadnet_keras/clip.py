@@ -183,9 +183,9 @@ def video_features(
         A :class:`VideoFeatures`.
 
     Example:
-    >>> from stadnet_keras.pose.backends import MediaPipeHolisticBackend  # doctest: +SKIP
+    >>> from stadnet_keras.pose.backends import get_backend                # doctest: +SKIP
     >>> from stadnet_keras.depth.estimators import load_depth_estimators  # doctest: +SKIP
-    >>> pose = MediaPipeHolisticBackend().extract_video("clip.avi")      # doctest: +SKIP
+    >>> pose = get_backend("mediapipe").extract_video("clip.avi")        # doctest: +SKIP
     >>> features = video_features("clip.avi", pose, load_depth_estimators())  # doctest: +SKIP
     >>> features.left.shape                                              # doctest: +SKIP
     (40, 224, 224, 3)

@@ -64,9 +64,7 @@ def add_pose_format_option(parser: argparse.ArgumentParser) -> None:
 
 def person_choice(text: str):
     """``--person``: ``center``, ``largest``, ``left``, ``right``, an index (rank from the image's left) or ``none``."""
-    if str(text).strip().lower() == "none":
-        return None
-    from stadnet_keras.pose.tracking import check_person
+    from stadnet_keras.pose.person import check_person
 
     try:
         return check_person(text)

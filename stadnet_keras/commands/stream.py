@@ -206,7 +206,7 @@ def _openpose_keypoints(pose_dir, fps, width, height, pose_format="auto", person
     if not Path(pose_dir).exists():
         raise ValueError(f"{pose_dir}: --pose-dir must be this video's pose (a folder or a file). Received: no such path")
     sequence = read_pose(pose_dir, format=pose_format, fps=fps, width=width, height=height,
-                         choose="center" if person is None else person)
+                         person=person)
     if sequence.height and sequence.height != height:
         raise ValueError(f"{pose_dir}: the pose is for frames of {sequence.height} rows, the video has {height}. Received: {sequence.height}")
     return [

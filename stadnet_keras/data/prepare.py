@@ -115,7 +115,7 @@ class PrepareConfig:
         static_labels: root of per-frame static label CSVs, or ``None``.
         depth_weights: depth estimator folder (``None``: the shipped ``weights/depth``).
         filter: keyword arguments of the skeleton filter.
-        mediapipe: keyword arguments of ``MediaPipeHolisticBackend``.
+        mediapipe: keyword arguments of ``get_backend("mediapipe", ...)``.
         person: whom to follow when several people are in view: ``"center"``,
             ``"largest"``, ``"left"``, ``"right"`` or the rank from the image's left (the
             MediaPipe backend's ``person``, ``None`` = full frame without a choice; with
@@ -158,7 +158,7 @@ class PrepareConfig:
             if value is not None:
                 setattr(self, name, str(Path(value).absolute()))
         if self.person is not None:
-            from stadnet_keras.pose.tracking import check_person
+            from stadnet_keras.pose.person import check_person
 
             self.person = check_person(self.person)
 
@@ -300,9 +300,9 @@ class VideoProcessor:
     @property
     def backend(self):
         if self._backend is None:
-            from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+            from stadnet_keras.pose.backends import get_backend
 
-            self._backend = MediaPipeHolisticBackend(**{"person": self.config.person, **self.config.mediapipe})
+            self._backend = get_backend("mediapipe", **{"person": self.config.person, **self.config.mediapipe})
         return self._backend
 
     def close(self) -> None:
@@ -321,8 +321,7 @@ class VideoProcessor:
         if source is None or (source.is_dir() and not any(source.glob("*.json"))):
             raise VideoFailure("pose_missing", f"{folder}: no OpenPose *_keypoints.json folder (nor {folder.name}.json / .pose) for this video")
         try:
-            sequence = read_pose(source, fps=fps, width=width, height=height,
-                                 choose="center" if self.config.person is None else self.config.person)
+            sequence = read_pose(source, fps=fps, width=width, height=height, person=self.config.person)
         except ValueError as error:
             raise VideoFailure("pose_invalid", str(error))
         if len(sequence) < frames.shape[0]:

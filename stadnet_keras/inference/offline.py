@@ -27,6 +27,7 @@ from stadnet_keras.data.sequences import SEQUENCE_LENGTH, pad_or_trim, sequence_
 from stadnet_keras.clip import video_features
 from stadnet_keras.inference.results import static_entry, top_k_entries
 from stadnet_keras.pose.keypoints import PoseSequence
+from stadnet_keras.pose.person import DEFAULT_PERSON, check_person
 
 SIDES = ("left", "right")
 
@@ -104,10 +105,11 @@ class Recognizer:
         backend: pose backend name used when no OpenPose JSON is given (``"mediapipe"``).
         layout: 97-d layout of ``x_dyn`` (must match the training data).
         static_detector: the detector alone (for frames outside the ``T``-frame window).
-        person: whom to recognise when several people are in view: ``"center"``
-            (default), ``"largest"``, ``"left"``, ``"right"`` or the rank from the image's
-            left (the person-locked MediaPipe backend; with OpenPose JSON, the tracking's
-            choice); ``None`` = full-frame MediaPipe without a choice.
+        person: whom to recognise when several people are in view
+            (:mod:`stadnet_keras.pose.person`): ``"center"`` (default), ``"largest"``,
+            ``"left"``, ``"right"`` or the rank from the image's left, the same for the
+            person-locked pose backend and every pose file format; ``None`` = full-frame
+            MediaPipe without a choice (``"center"`` for pose files).
 
     Example:
     >>> recognizer = Recognizer.from_run("runs/demo/train")              # doctest: +SKIP
@@ -117,7 +119,7 @@ class Recognizer:
     """
 
     def __init__(self, model, class_names, static_class_names, depth_estimators=None, backend="mediapipe",
-                 layout="paper", static_detector=None, filter_kwargs=None, person="center"):
+                 layout="paper", static_detector=None, filter_kwargs=None, person=DEFAULT_PERSON):
         self.model = model
         self.class_names = list(class_names)
         self.static_class_names = tuple(static_class_names)
@@ -127,7 +129,7 @@ class Recognizer:
             depth_estimators = load_depth_estimators()
         self.depth_estimators = depth_estimators
         self.backend_name = backend
-        self.person = person
+        self.person = check_person(person)
         self.layout = layout
         self.static_detector = static_detector
         self.filter_kwargs = dict(filter_kwargs or {})
@@ -136,7 +138,7 @@ class Recognizer:
         self.image_size = int(shape[2])
 
     @classmethod
-    def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person="center") -> "Recognizer":
+    def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person=DEFAULT_PERSON) -> "Recognizer":
         """A recognizer from a training run directory (full model rebuilt from the head); ``person`` as above."""
         artifacts = load_run(run_dir)
         return cls(
@@ -162,7 +164,7 @@ class Recognizer:
             from stadnet_keras.pose.formats import read_pose
 
             return read_pose(pose_dir, format=pose_format, fps=info.fps, width=info.width, height=info.height,
-                             choose=self.person or "center")
+                             person=self.person)
         if backend is not None:
             return backend.extract_video(video)  # resets its tracking first
         from stadnet_keras.pose.backends import get_backend

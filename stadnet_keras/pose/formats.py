@@ -1,4 +1,4 @@
-"""Pose input from the tools the field uses: one reader per format, chosen by name or detected.
+"""Pose input from the tools the field uses: one registered reader per format, chosen by name or detected.
 
 ==================  ==========================================  ===================================
 ``--pose-format``   what ``--pose-dir`` (or the input) names    reader (mapping table there)
@@ -16,10 +16,19 @@
                     layout (the default)
 ==================  ==========================================  ===================================
 
+Each format is a class following :class:`PoseFormat`, registered in :data:`POSE_FORMATS`
+under its ``--pose-format`` name; adding a format is writing one such class, and
+detection, the recursive search of :func:`find_pose_inputs`, ``--pose-format`` and
+``extract-pose --from`` know it. Detection tries the formats in registration order:
+a folder is the first format's that claims it as one video's input (else its first
+``*.json`` file decides); a file whose suffix belongs to a non-JSON format is that
+format's; a JSON file is the first format's that claims its content.
+
 Every reader returns the same :class:`~stadnet_keras.pose.keypoints.PoseSequence` (BODY_25
-body and OpenPose hands, pixels), so the rest of the pipeline never knows which tool
-made the pose. :func:`convert_to_openpose` writes any of them as OpenPose JSON per frame
-(``stadnet extract-pose --from FORMAT``).
+body and OpenPose hands, pixels) and follows the same ``person`` value
+(:mod:`stadnet_keras.pose.person`) where a frame holds several people, so the rest of the
+pipeline never knows which tool made the pose. :func:`convert_to_openpose` writes any
+of them as OpenPose JSON per frame (``stadnet extract-pose --from FORMAT``).
 
 No Keras import in this module.
 
@@ -32,18 +41,35 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
+from typing import Protocol
 
 from stadnet_keras.pose.keypoints import PoseSequence
+from stadnet_keras.pose.person import DEFAULT_PERSON, check_person
+from stadnet_keras.registry import Registry
 
-#: format name -> what it reads (for ``--help`` and errors)
-POSE_FORMATS = {
-    "openpose": "a folder of OpenPose *_keypoints.json frames",
-    "mmpose": "COCO-WholeBody JSON as MMPose writes it (per video, or a folder of per-image files)",
-    "mediapipe-json": "MediaPipe Holistic landmark lists saved as JSON (one file per video)",
-    "pose-format": "a .pose file of the pose-format package",
-}
-#: every value ``format`` accepts
-FORMAT_CHOICES = ("auto", *POSE_FORMATS)
+
+class PoseFormat(Protocol):
+    """What a pose file format provides (registered in :data:`POSE_FORMATS`; built without arguments)."""
+
+    #: the file suffix of one video's input (``".json"``, ``".pose"``); ``None``: a folder of frame files
+    suffix: str | None
+
+    def is_video_folder(self, folder: Path) -> bool:
+        """Whether ``folder`` is one video's input in this format (OpenPose frames, per-image files)."""
+
+    def video_folders(self, root: Path) -> list[Path]:
+        """The folders under ``root`` (recursively) that are one video's input each; ``[]`` for file formats."""
+
+    def claims(self, document) -> bool:
+        """Whether a parsed JSON document is in this format (``False`` for non-JSON formats); may raise a
+        one-line ``ValueError`` for a near miss (one OpenPose frame instead of its folder)."""
+
+    def read(self, path: Path, fps: float | None, width: int, height: int, person, **options) -> PoseSequence:
+        """One video's pose: ``fps`` ``None`` = the file's (else 30), ``width`` / ``height`` 0 = the file's or unknown."""
+
+
+#: format name -> class following :class:`PoseFormat` (``help``: what it reads, for ``--help`` and errors)
+POSE_FORMATS = Registry("pose format", PoseFormat)
 
 
 def _first_json(path: Path):
@@ -53,22 +79,129 @@ def _first_json(path: Path):
         raise ValueError(f"{path}: not a readable JSON file, so its pose format is unknown. Received: {error}") from None
 
 
-def _json_format(document, path: Path) -> str:
-    from stadnet_keras.pose.landmarks_json import FORMAT_NAME, LANDMARK_KEYS
+def _first_entry(document):
+    """The first non-empty entry of a JSON list, or ``None``."""
+    return next((entry for entry in document if entry), None)
 
-    if isinstance(document, dict):
-        if document.get("format") == FORMAT_NAME or isinstance(document.get("frames"), list):
-            return "mediapipe-json"
-        if "instance_info" in document:
-            return "mmpose"
-        if "people" in document:
-            raise ValueError(f"{path}: one OpenPose frame; give the folder that holds all frames of the video. Received: a single frame file")
-    if isinstance(document, list):
-        first = next((entry for entry in document if entry), None)
-        if first is None or (isinstance(first, dict) and ("instances" in first or "keypoints" in first)):
-            return "mmpose"
-        if isinstance(first, dict) and any(key in first for key in LANDMARK_KEYS):
-            return "mediapipe-json"
+
+class _FileFormat:
+    """Defaults of the formats that store one video per file."""
+
+    suffix = ".json"
+
+    def is_video_folder(self, folder: Path) -> bool:
+        return False
+
+    def video_folders(self, root: Path) -> list[Path]:
+        return []
+
+    def claims(self, document) -> bool:
+        return False
+
+
+@POSE_FORMATS.register("openpose", help="a folder of OpenPose *_keypoints.json frames")
+class OpenPoseFormat(_FileFormat):
+    suffix = None
+
+    def is_video_folder(self, folder: Path) -> bool:
+        from stadnet_keras.pose.openpose import list_openpose_frames
+
+        return bool(list_openpose_frames(folder))
+
+    def video_folders(self, root: Path) -> list[Path]:
+        folders = sorted({path.parent for path in root.rglob("*_keypoints.json")})
+        return [folder for folder in folders if self.is_video_folder(folder)]
+
+    def claims(self, document) -> bool:
+        if isinstance(document, dict) and "people" in document:
+            raise ValueError("one OpenPose frame; give the folder that holds all frames of the video. "
+                             "Received: a single frame file")
+        return False
+
+    def read(self, path, fps, width, height, person, **options) -> PoseSequence:
+        from stadnet_keras.pose.openpose import read_openpose_dir
+
+        return read_openpose_dir(path, fps=fps or 30.0, width=width, height=height, person=person, **options)
+
+
+@POSE_FORMATS.register("mmpose", help="COCO-WholeBody JSON as MMPose writes it (per video, or a folder of per-image files)")
+class MMPoseFormat(_FileFormat):
+    def is_video_folder(self, folder: Path) -> bool:
+        """A folder of per-image prediction files (each a list of instances, not a video's frames)."""
+        files = sorted(folder.glob("*.json"))
+        if not files:
+            return False
+        try:
+            document = _first_json(files[0])
+        except ValueError:
+            return False
+        if isinstance(document, dict):
+            document = document.get("instance_info")
+        return isinstance(document, list) and not any(isinstance(entry, dict) and "instances" in entry for entry in document)
+
+    def claims(self, document) -> bool:
+        if isinstance(document, dict):
+            return "instance_info" in document
+        if isinstance(document, list):
+            first = _first_entry(document)
+            return first is None or (isinstance(first, dict) and ("instances" in first or "keypoints" in first))
+        return False
+
+    def read(self, path, fps, width, height, person, **options) -> PoseSequence:
+        from stadnet_keras.pose.wholebody import read_mmpose
+
+        return read_mmpose(path, fps=fps or 30.0, width=width, height=height, person=person, **options)
+
+
+@POSE_FORMATS.register("mediapipe-json", help="MediaPipe Holistic landmark lists saved as JSON (one file per video)")
+class MediaPipeJsonFormat(_FileFormat):
+    def claims(self, document) -> bool:
+        from stadnet_keras.pose.landmarks_json import FORMAT_NAME, LANDMARK_KEYS
+
+        if isinstance(document, dict):
+            return document.get("format") == FORMAT_NAME or isinstance(document.get("frames"), list)
+        if isinstance(document, list):
+            first = _first_entry(document)
+            return isinstance(first, dict) and any(key in first for key in LANDMARK_KEYS)
+        return False
+
+    def read(self, path, fps, width, height, person, **options) -> PoseSequence:
+        """One person per frame in these files, so ``person`` has nothing to choose."""
+        from stadnet_keras.pose.landmarks_json import read_mediapipe_json
+
+        return read_mediapipe_json(path, fps=fps, width=width, height=height, **options)
+
+
+@POSE_FORMATS.register("pose-format", help="a .pose file of the pose-format package")
+class PoseFileFormat(_FileFormat):
+    suffix = ".pose"
+
+    def read(self, path, fps, width, height, person, **options) -> PoseSequence:
+        from stadnet_keras.pose.poseformat import read_pose_file
+
+        return read_pose_file(path, fps=fps, width=width, height=height, person=person, **options)
+
+
+#: every value ``format`` accepts
+FORMAT_CHOICES = ("auto", *POSE_FORMATS)
+
+
+def _formats() -> list[tuple[str, PoseFormat]]:
+    return [(name, POSE_FORMATS.get(name)()) for name in POSE_FORMATS]
+
+
+def _check_format(format: str) -> None:
+    if format not in FORMAT_CHOICES:
+        raise ValueError(f"unknown pose format; expected one of {', '.join(FORMAT_CHOICES)}. Received: {format!r}")
+
+
+def _json_format(document, path: Path) -> str:
+    for name, reader in _formats():
+        try:
+            if reader.claims(document):
+                return name
+        except ValueError as error:
+            raise ValueError(f"{path}: {error}") from None
     raise ValueError(
         f"{path}: not a pose layout this package reads ({', '.join(POSE_FORMATS)}). "
         f"Received: a JSON {type(document).__name__}"
@@ -76,33 +209,33 @@ def _json_format(document, path: Path) -> str:
 
 
 def detect_pose_format(path) -> str:
-    """The format of a pose input (a file or a folder), recognised by its layout.
+    """The format of a pose input (a file or a folder), recognised by its layout (module docstring).
 
     Args:
         path: a ``.pose`` file, a JSON file, or a folder (OpenPose frames or per-image
             MMPose files).
 
     Returns:
-        One of :data:`POSE_FORMATS`.
+        A name of :data:`POSE_FORMATS`.
 
     Example:
     >>> detect_pose_format("openpose/clip")  # doctest: +SKIP
     'openpose'
     """
-    from stadnet_keras.pose.openpose import list_openpose_frames
-
     path = Path(path)
     if path.is_dir():
-        if list_openpose_frames(path):
-            return "openpose"
+        for name, reader in _formats():
+            if reader.is_video_folder(path):
+                return name
         files = sorted(path.glob("*.json"))
         if files:
             return _json_format(_first_json(files[0]), files[0])
         raise ValueError(f"{path}: no pose files (OpenPose *_keypoints.json, MMPose *.json) in this folder. Received: {len(list(path.iterdir()))} other entries")
     if not path.exists():
         raise ValueError(f"{path}: pose input not found. Received: a path that does not exist")
-    if path.suffix.lower() == ".pose":
-        return "pose-format"
+    for name, reader in _formats():
+        if reader.suffix not in (None, ".json") and path.suffix.lower() == reader.suffix:
+            return name
     return _json_format(_first_json(path), path)
 
 
@@ -131,7 +264,8 @@ def pose_input(path) -> Path | None:
     return None
 
 
-def read_pose(path, format: str = "auto", fps: float | None = None, width: int = 0, height: int = 0, **options) -> PoseSequence:
+def read_pose(path, format: str = "auto", fps: float | None = None, width: int = 0, height: int = 0,
+              person=DEFAULT_PERSON, **options) -> PoseSequence:
     """Read one video's pose, in any format of :data:`POSE_FORMATS`, into a :class:`PoseSequence`.
 
     Args:
@@ -141,57 +275,27 @@ def read_pose(path, format: str = "auto", fps: float | None = None, width: int =
         fps: the video's frame rate; ``None`` takes the file's where it has one (else 30).
         width: the video's frame width in pixels (0: the file's, or unknown).
         height: the video's frame height (0: the file's, or unknown).
-        **options: passed to the reader: ``choose`` (the person followed when a frame
-            holds several; one person per frame in MediaPipe JSON, so unused there),
-            ``visibility_threshold``, ``score_threshold``.
+        person: whom to follow when a frame holds several people
+            (:mod:`stadnet_keras.pose.person`; one person per frame in MediaPipe JSON, so
+            unused there).
+        **options: passed to the reader: ``visibility_threshold``, ``score_threshold``.
 
     Returns:
         The sequence; its ``width`` and ``height`` are the video's when given.
 
     Raises:
-        ValueError: unknown format, unreadable input, or a pixel format whose frame size
-            contradicts the video's.
+        ValueError: unknown format or person, unreadable input, or a pixel format whose
+            frame size contradicts the video's.
     """
     path = pose_input(path) or Path(path)
-    if format not in FORMAT_CHOICES:
-        raise ValueError(f"unknown pose format; expected one of {', '.join(FORMAT_CHOICES)}. Received: {format!r}")
+    _check_format(format)
+    person = check_person(person)
     if format == "auto":
         format = detect_pose_format(path)
-    if format == "openpose":
-        from stadnet_keras.pose.openpose import read_openpose_dir
-
-        return read_openpose_dir(path, fps=fps or 30.0, width=width, height=height, **options)
-    if format == "mmpose":
-        from stadnet_keras.pose.wholebody import read_mmpose
-
-        return read_mmpose(path, fps=fps or 30.0, width=width, height=height, **options)
-    if format == "mediapipe-json":
-        from stadnet_keras.pose.landmarks_json import read_mediapipe_json
-
-        options.pop("choose", None)
-        return read_mediapipe_json(path, fps=fps, width=width, height=height, **options)
-    from stadnet_keras.pose.poseformat import read_pose_file
-
-    return read_pose_file(path, fps=fps, width=width, height=height, **options)
+    return POSE_FORMATS.get(format)().read(path, fps=fps, width=width, height=height, person=person, **options)
 
 
 # --------------------------------------------------------------------------- conversion
-_SUFFIXES = {"mmpose": ".json", "mediapipe-json": ".json", "pose-format": ".pose"}
-
-
-def _is_per_frame_mmpose_folder(folder: Path) -> bool:
-    files = sorted(folder.glob("*.json"))
-    if not files:
-        return False
-    try:
-        document = _first_json(files[0])
-    except ValueError:
-        return False
-    if isinstance(document, dict):
-        document = document.get("instance_info")
-    return isinstance(document, list) and not any(isinstance(entry, dict) and "instances" in entry for entry in document)
-
-
 def _detected_or_auto(path: Path) -> str:
     try:
         return detect_pose_format(path)
@@ -215,27 +319,24 @@ def find_pose_inputs(input_path, format: str = "auto") -> list[tuple[Path, Path,
         Sorted list of ``(path, relative output folder, format)``; the format is
         ``"auto"`` for a file whose layout is not recognised (reading it then fails).
     """
-    from stadnet_keras.pose.openpose import list_openpose_frames
-
     input_path = Path(input_path)
-    if format not in FORMAT_CHOICES:
-        raise ValueError(f"unknown pose format; expected one of {', '.join(FORMAT_CHOICES)}. Received: {format!r}")
+    _check_format(format)
     if not input_path.exists():
         raise ValueError(f"{input_path}: pose input not found. Received: a path that does not exist")
     if input_path.is_file():
         return [(input_path, Path(input_path.stem), format if format != "auto" else detect_pose_format(input_path))]
-    if format in ("auto", "openpose") and list_openpose_frames(input_path):
-        return [(input_path, Path(input_path.name), "openpose")]
-    if format in ("auto", "mmpose") and _is_per_frame_mmpose_folder(input_path):
-        return [(input_path, Path(input_path.name), "mmpose")]
+    wanted = [(name, reader) for name, reader in _formats() if format in ("auto", name)]
+    for name, reader in wanted:
+        if reader.is_video_folder(input_path):
+            return [(input_path, Path(input_path.name), name)]
     found = []
-    if format in ("auto", "openpose"):
-        folders = sorted({path.parent for path in input_path.rglob("*_keypoints.json")})
-        found += [(folder, folder.relative_to(input_path), "openpose") for folder in folders if list_openpose_frames(folder)]
-    suffixes = {_SUFFIXES[format]} if format in _SUFFIXES else {".json", ".pose"}
-    openpose_folders = {item[0] for item in found}
+    for name, reader in wanted:
+        found += [(folder, folder.relative_to(input_path), name) for folder in reader.video_folders(input_path)]
+    chosen_suffix = POSE_FORMATS.get(format)().suffix if format != "auto" else None
+    suffixes = {chosen_suffix} if chosen_suffix else {reader.suffix for _, reader in _formats() if reader.suffix}
+    folders = {item[0] for item in found}
     for path in sorted(input_path.rglob("*")):
-        if path.is_file() and path.suffix.lower() in suffixes and path.parent not in openpose_folders and not path.name.startswith("."):
+        if path.is_file() and path.suffix.lower() in suffixes and path.parent not in folders and not path.name.startswith("."):
             if path.name == "extract_pose.done.json":
                 continue
             relative = path.relative_to(input_path)
@@ -302,6 +403,7 @@ def convert_to_openpose(input_path, out, format: str = "auto", fps: float | None
 __all__ = [
     "FORMAT_CHOICES",
     "POSE_FORMATS",
+    "PoseFormat",
     "convert_to_openpose",
     "detect_pose_format",
     "find_pose_inputs",

@@ -29,6 +29,11 @@ not what OpenPose calls a hand; :mod:`stadnet_keras.hands` uses them for the han
 centre and orientation when the 21 points are absent. OpenPose output has no such
 points: they are all missing there (``None`` gives zeros).
 
+Shared by every pose source: :func:`empty_person` (one frame, nobody), :func:`inside_frame`
+(points inside the image), :func:`check_frame` (the ``(H, W, 3)`` uint8 RGB image a pose
+backend takes) and :meth:`PoseSequence.from_people` (one person dict per frame -> a
+sequence).
+
 No Keras import in this module: ``stadnet_keras.pose`` is plain NumPy.
 """
 
@@ -83,6 +88,30 @@ def present_mask(points: np.ndarray, threshold: float = 0.0) -> np.ndarray:
     """Boolean mask of present keypoints: confidence ``> threshold`` (``(..., J, 3)`` -> ``(..., J)``)."""
     points = np.asarray(points)
     return points[..., 2] > threshold
+
+
+def empty_person() -> dict[str, np.ndarray]:
+    """One frame's person with every keypoint missing: ``{field: zeros (points, 3)}`` for every :data:`KEYPOINT_FIELDS` field."""
+    return {name: np.zeros((joints, 3), np.float32) for name, joints in KEYPOINT_FIELDS}
+
+
+def inside_frame(points: np.ndarray, width: float, height: float) -> np.ndarray:
+    """Boolean mask of the points ``(..., >=2)`` whose ``x, y`` lie in a ``width x height`` frame (``0 <= x < width``)."""
+    points = np.asarray(points)
+    return (points[..., 0] >= 0) & (points[..., 0] < width) & (points[..., 1] >= 0) & (points[..., 1] < height)
+
+
+def check_frame(frame, index: int | None = None) -> np.ndarray:
+    """``frame`` as a C-contiguous ``(H, W, 3)`` uint8 RGB array (what a pose backend takes), else a one-line
+    error naming frame ``index``."""
+    frame = np.asarray(frame)
+    if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8 or frame.shape[0] < 1 or frame.shape[1] < 1:
+        where = "frame" if index is None else f"frame {index}"
+        raise ValueError(
+            f"{where} must be an (H, W, 3) uint8 RGB image. "
+            f"Received: shape {frame.shape}, dtype {frame.dtype}"
+        )
+    return np.ascontiguousarray(frame)
 
 
 def _as_points(name: str, array, joints: int, source: str) -> np.ndarray:
@@ -222,6 +251,24 @@ class PoseSequence:
     def empty(cls, frames: int, **kwargs) -> "PoseSequence":
         """A sequence of ``frames`` frames with every keypoint missing."""
         return cls(np.zeros((frames, NUM_BODY_JOINTS, 3), np.float32), **kwargs)
+
+    @classmethod
+    def from_people(cls, people: Sequence[dict], **kwargs) -> "PoseSequence":
+        """A sequence out of one person dict per frame (``{"body": (25, 3), ...}``; a field a dict lacks is all missing).
+
+        Example:
+        >>> body = np.zeros((25, 3), np.float32); body[1] = (50, 40, 1)
+        >>> PoseSequence.from_people([{"body": body}, {}], fps=10).body[:, 1].tolist()
+        [[50.0, 40.0, 1.0], [0.0, 0.0, 0.0]]
+        """
+        arrays = {}
+        for name, joints in KEYPOINT_FIELDS:
+            stacked = np.zeros((len(people), joints, 3), np.float32)
+            for frame, person in enumerate(people):
+                if person.get(name) is not None:
+                    stacked[frame] = person[name]
+            arrays[name] = stacked
+        return cls(**arrays, **kwargs)
 
     @classmethod
     def concatenate(cls, sequences: Sequence["PoseSequence"]) -> "PoseSequence":

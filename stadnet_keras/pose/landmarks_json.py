@@ -18,8 +18,8 @@ Tasks style) or as a one-person list of them, and frames that leave a key out (t
 was not detected).
 
 Mapping to :class:`~stadnet_keras.pose.keypoints.PoseSequence` (the same functions as the
-MediaPipe backend, :mod:`stadnet_keras.pose.backends`, so a file read back equals what
-the backend computes from the same results):
+MediaPipe backend, :mod:`stadnet_keras.pose.mediapipe_landmarks`, so a file read back
+equals what the backend computes from the same results):
 
 ======================================  =============================================
 MediaPipe                               PoseSequence
@@ -53,63 +53,14 @@ from pathlib import Path
 import numpy as np
 
 from stadnet_keras.io import atomic_write_json, read_json
-from stadnet_keras.pose.backends import (
-    NUM_MEDIAPIPE_POSE_LANDMARKS,
-    mediapipe_hand_to_openpose,
-    mediapipe_pose_hands,
-    mediapipe_pose_to_body25,
-)
 from stadnet_keras.pose.keypoints import NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.mediapipe_landmarks import NUM_MEDIAPIPE_POSE_LANDMARKS, holistic_person
 from stadnet_keras.pose.people import sequence_from_people
 
 #: Value of the ``format`` key written by :func:`write_mediapipe_json`.
 FORMAT_NAME = "mediapipe-holistic-landmarks"
 #: The landmark lists of a Holistic result that are read (face landmarks are not used).
 LANDMARK_KEYS = ("pose_landmarks", "left_hand_landmarks", "right_hand_landmarks")
-
-
-# --------------------------------------------------------------------------- mapping
-def holistic_person(
-    pose: np.ndarray | None,
-    left_hand: np.ndarray | None,
-    right_hand: np.ndarray | None,
-    width: int,
-    height: int,
-    visibility_threshold: float = 0.3,
-    hand_confidence: float = 1.0,
-) -> dict[str, np.ndarray]:
-    """One frame of MediaPipe Holistic landmarks (normalised) -> an OpenPose-convention person dict.
-
-    Args:
-        pose: ``(33, 3)`` pose landmarks ``(x, y, visibility)``, or ``None`` (no person).
-        left_hand: ``(21, >=2)`` left-hand landmarks ``(x, y, ...)``, or ``None``.
-        right_hand: ``(21, >=2)`` right-hand landmarks, or ``None``.
-        width: frame width in pixels.
-        height: frame height in pixels.
-        visibility_threshold: body landmarks with lower visibility are missing.
-        hand_confidence: confidence of every point of a detected hand.
-
-    Returns:
-        ``{"body", "hand_left", "hand_right", "pose_hand_left", "pose_hand_right"}``
-        float32 arrays in pixels (the module's mapping table).
-
-    Example:
-    >>> import numpy as np
-    >>> pose = np.zeros((33, 3), np.float32); pose[11] = (0.6, 0.5, 0.9); pose[12] = (0.4, 0.5, 0.8)
-    >>> person = holistic_person(pose, None, None, 100, 100)
-    >>> [round(float(value), 2) for value in person["body"][1]]     # Neck
-    [50.0, 50.0, 0.8]
-    """
-    person = {
-        "hand_left": mediapipe_hand_to_openpose(left_hand, width, height, hand_confidence),
-        "hand_right": mediapipe_hand_to_openpose(right_hand, width, height, hand_confidence),
-    }
-    if pose is not None:
-        person["body"] = mediapipe_pose_to_body25(pose, width, height, visibility_threshold)
-        person.update(mediapipe_pose_hands(pose, width, height, visibility_threshold))
-    else:
-        person["body"] = np.zeros((25, 3), np.float32)
-    return person
 
 
 # --------------------------------------------------------------------------- writing
@@ -155,10 +106,10 @@ def record_mediapipe_json(video, path, backend=None, max_frames: int | None = No
     Args:
         video: any video OpenCV reads.
         path: the ``.json`` file to write.
-        backend: a :class:`~stadnet_keras.pose.backends.MediaPipeHolisticBackend` (its
-            tracking state is reset first); ``None`` builds one with the defaults. The
-            file holds Holistic's results on the whole frame (what the backend computes
-            with ``person=None``; its person lock is not applied).
+        backend: a :class:`~stadnet_keras.pose.mediapipe_holistic.MediaPipeHolisticBackend`
+            (its tracking state is reset first); ``None`` builds one with the defaults.
+            The file holds Holistic's results on the whole frame (what
+            ``get_backend("mediapipe", person=None)`` computes; no person lock).
         max_frames: stop after this many frames.
 
     Returns:
@@ -167,12 +118,12 @@ def record_mediapipe_json(video, path, backend=None, max_frames: int | None = No
     Example:
     >>> record_mediapipe_json("clip.avi", "clip.landmarks.json")  # doctest: +SKIP
     """
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.mediapipe_holistic import MediaPipeHolisticBackend
     from stadnet_keras.video import iter_frames, video_info
 
     info = video_info(video)
     owned = backend is None
-    backend = MediaPipeHolisticBackend(person=None) if owned else backend
+    backend = MediaPipeHolisticBackend() if owned else backend
     try:
         backend.reset()
         frames, size = [], None
@@ -281,7 +232,6 @@ def read_mediapipe_json(
 __all__ = [
     "FORMAT_NAME",
     "holistic_frame_to_json",
-    "holistic_person",
     "read_mediapipe_json",
     "record_mediapipe_json",
     "write_mediapipe_json",

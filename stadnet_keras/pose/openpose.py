@@ -20,6 +20,7 @@ import numpy as np
 
 from stadnet_keras.io import atomic_write_text
 from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, NUM_POSE_HAND_POINTS, PoseSequence
+from stadnet_keras.pose.person import DEFAULT_PERSON, Person
 from stadnet_keras.pose.tracking import track_person
 
 #: COCO-18 keypoint index -> BODY_25 index (COCO has no MidHip nor feet).
@@ -217,9 +218,9 @@ def read_openpose_dir(
     fps: float = 30.0,
     width: int = 0,
     height: int = 0,
-    person: str | int = "track",
+    person: Person = DEFAULT_PERSON,
     start_at_zero: bool = True,
-    choose: str | int = "center",
+    list_index: int | None = None,
     max_gap: int | None = None,
 ) -> PoseSequence:
     """Read a folder of OpenPose JSON frames into a :class:`PoseSequence`.
@@ -229,12 +230,10 @@ def read_openpose_dir(
         fps: frame rate of the video the keypoints come from.
         width: frame width in pixels of that video (0 when unknown).
         height: frame height in pixels (0 when unknown).
-        person: ``"track"`` follows one person through frames holding several
-            (:func:`stadnet_keras.pose.tracking.track_person`); an integer takes that
-            index in every frame's ``people`` list.
-        choose: with ``"track"``, whom to follow (:func:`stadnet_keras.pose.tracking.track_person`'s
-            ``person``): ``"center"``, ``"largest"``, ``"left"``, ``"right"`` or the rank
-            from the image's left.
+        person: whom to follow through frames holding several people
+            (:mod:`stadnet_keras.pose.person`: ``"center"``, ``"largest"``, ``"left"``,
+            ``"right"``, the rank from the image's left, or ``None`` for ``"center"``;
+            :func:`stadnet_keras.pose.tracking.track_person` follows them).
         start_at_zero: frame ``t`` of the result is file index ``t`` (missing leading
             files become empty frames), as for a video decoded from its first frame.
             With ``False`` the sequence starts at the first file found.
@@ -244,6 +243,10 @@ def read_openpose_dir(
             frame 2,000,000 in a 12-frame folder) is refused with an error naming the
             file, not padded: that would cost millions of empty frames. Pass the
             video's frame count when it is known.
+        list_index: instead of following a person, take the one at this index of
+            every frame's ``people`` list (OpenPose lists people in no stable order, so
+            this suits single-person folders and tests); ``None`` (default) follows
+            ``person``.
 
     Returns:
         The sequence; frames without a file, or without people, are all-missing.
@@ -262,28 +265,12 @@ def read_openpose_dir(
     frames, first = read_openpose_people(directory, max_gap)
     if start_at_zero and first > 0:
         frames = [[] for _ in range(first)] + frames
-    if person == "track":
-        chosen = track_person(frames, width=width, height=height, person=choose)
+    if list_index is None:
+        chosen = track_person(frames, width=width, height=height, person=person)
     else:
-        index = int(person)
-        empty = {
-            "body": np.zeros((NUM_BODY_JOINTS, 3), np.float32),
-            "hand_left": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
-            "hand_right": np.zeros((NUM_HAND_JOINTS, 3), np.float32),
-        }
-        chosen = [people[index] if len(people) > index else empty for people in frames]
-    extras = {name: np.stack([p.get(name, np.zeros((NUM_POSE_HAND_POINTS, 3), np.float32)) for p in chosen])
-              for name in POSE_HAND_KEYS}
-    return PoseSequence(
-        body=np.stack([p["body"] for p in chosen]),
-        hand_left=np.stack([p["hand_left"] for p in chosen]),
-        hand_right=np.stack([p["hand_right"] for p in chosen]),
-        **extras,
-        fps=fps,
-        width=width,
-        height=height,
-        source=str(directory),
-    )
+        index = int(list_index)
+        chosen = [people[index] if len(people) > index else {} for people in frames]
+    return PoseSequence.from_people(chosen, fps=fps, width=width, height=height, source=str(directory))
 
 
 def _flat(points: np.ndarray) -> list[float]:

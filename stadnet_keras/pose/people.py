@@ -11,14 +11,13 @@ No Keras import in this module.
 
 from __future__ import annotations
 
-import numpy as np
-
-from stadnet_keras.pose.keypoints import KEYPOINT_FIELDS, PoseSequence
+from stadnet_keras.pose.keypoints import PoseSequence
+from stadnet_keras.pose.person import DEFAULT_PERSON, Person
 from stadnet_keras.pose.tracking import track_person
 
 
 def sequence_from_people(frames, fps: float, width: int = 0, height: int = 0, source: str = "<people>",
-                         choose: str | int = "center") -> PoseSequence:
+                         person: Person = DEFAULT_PERSON) -> PoseSequence:
     """One person per frame out of ``frames[t]`` = the list of people of frame ``t``.
 
     A frame without people is all missing. When every frame holds at most one person it
@@ -32,8 +31,7 @@ def sequence_from_people(frames, fps: float, width: int = 0, height: int = 0, so
         width: frame width in pixels (0 when unknown).
         height: frame height in pixels (0 when unknown).
         source: name used in the result and in error messages.
-        choose: which person to follow when a frame holds several (the ``person`` rule
-            of :func:`~stadnet_keras.pose.tracking.track_person`: ``"center"``, ...).
+        person: whom to follow when a frame holds several (:mod:`stadnet_keras.pose.person`).
 
     Returns:
         A :class:`PoseSequence` as long as ``frames``.
@@ -49,17 +47,10 @@ def sequence_from_people(frames, fps: float, width: int = 0, height: int = 0, so
     if not frames:
         raise ValueError(f"{source}: expected at least one frame. Received: 0 frames")
     if any(len(people) > 1 for people in frames):
-        chosen = track_person(frames, width=width, height=height, person=choose)
+        chosen = track_person(frames, width=width, height=height, person=person)
     else:
         chosen = [people[0] if people else {} for people in frames]
-    arrays = {}
-    for name, joints in KEYPOINT_FIELDS:
-        stacked = np.zeros((len(frames), joints, 3), np.float32)
-        for frame, person in enumerate(chosen):
-            if person.get(name) is not None:
-                stacked[frame] = person[name]
-        arrays[name] = stacked
-    return PoseSequence(fps=fps, width=width, height=height, source=source, **arrays)
+    return PoseSequence.from_people(chosen, fps=fps, width=width, height=height, source=source)
 
 
 __all__ = ["sequence_from_people"]

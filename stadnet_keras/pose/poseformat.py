@@ -10,7 +10,7 @@ points are looked up by name, so files reduced with ``Pose.get_components`` work
 layout (written by)                component -> ``PoseSequence``    mapping
 =================================  ===============================  ========================================
 MediaPipe Holistic                 ``POSE_LANDMARKS`` (33)          BODY_25 as the MediaPipe backend does
-(``pose_format.utils.holistic``,   -> ``body``, ``pose_hand_*``     (see :mod:`.landmarks_json`): Nose,
+(``pose_format.utils.holistic``,   -> ``body``, ``pose_hand_*``     (see :mod:`.mediapipe_landmarks`): Nose,
 ``video_to_pose``)                                                  shoulders, elbows, wrists, eyes, ears,
                                                                     hips, knees, ankles, heels, feet; Neck /
                                                                     MidHip = midpoints; confidence =
@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 
 from stadnet_keras.pose.keypoints import BODY_25_NAMES, NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
-from stadnet_keras.pose.landmarks_json import holistic_person
+from stadnet_keras.pose.mediapipe_landmarks import holistic_person
+from stadnet_keras.pose.person import DEFAULT_PERSON, Person
 from stadnet_keras.pose.people import sequence_from_people
 from stadnet_keras.pose.wholebody import NUM_WHOLEBODY_KEYPOINTS, wholebody_to_openpose
 
@@ -129,7 +130,7 @@ def read_pose_file(
     height: int = 0,
     visibility_threshold: float = 0.3,
     score_threshold: float = 0.3,
-    choose: str | int = "center",
+    person: Person = DEFAULT_PERSON,
 ) -> PoseSequence:
     """Read a ``.pose`` file (holistic, OpenPose or COCO-WholeBody layout) into a :class:`PoseSequence`.
 
@@ -141,8 +142,7 @@ def read_pose_file(
             file holds pixels of the header's frame size.
         visibility_threshold: holistic body landmarks with lower visibility are missing.
         score_threshold: COCO-WholeBody keypoints with a lower score are missing.
-        choose: the person followed when a frame holds several
-            (:func:`~stadnet_keras.pose.tracking.track_person`'s ``person`` rule).
+        person: whom to follow when a frame holds several (:mod:`stadnet_keras.pose.person`).
 
     Returns:
         The sequence (one person per frame).
@@ -183,13 +183,13 @@ def read_pose_file(
     frames = []
     for frame in range(data.shape[0]):
         people = []
-        for person in range(data.shape[1]):
-            parts = (body[frame, person], hands[0][frame, person], hands[1][frame, person])
+        for number in range(data.shape[1]):
+            parts = (body[frame, number], hands[0][frame, number], hands[1][frame, number])
             if not any(np.any(part[:, 2] > 0) for part in parts):
                 continue
             people.append(_person(layout, *parts, file_width, file_height, visibility_threshold, score_threshold))
         frames.append(people)
-    return sequence_from_people(frames, fps=fps, width=width, height=height, source=str(path), choose=choose)
+    return sequence_from_people(frames, fps=fps, width=width, height=height, source=str(path), person=person)
 
 
 def _person(layout, body, left, right, width, height, visibility_threshold, score_threshold) -> dict[str, np.ndarray]:

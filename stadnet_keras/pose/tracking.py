@@ -5,8 +5,8 @@ different person from one frame to the next. :func:`track_person` returns one pe
 per frame:
 
 1. **Selection** (the first frame that has people, and after a lost track), by the
-   ``person`` rule (:func:`choose_person`, shared with the person-locked MediaPipe
-   backend of :mod:`stadnet_keras.pose.backends`):
+   ``person`` rule (:mod:`stadnet_keras.pose.person`; :func:`choose_person`, shared with
+   the person lock around a pose backend, :mod:`stadnet_keras.pose.person_lock`):
 
    - ``"center"`` (default): the person with the highest score
      ``size * max(0, 1 - d / d_max)``, where ``size`` is the diagonal of the bounding
@@ -18,7 +18,8 @@ per frame:
    - ``"left"`` / ``"right"``: the person whose anchor is leftmost / rightmost in the
      image (image left, not the person's own left);
    - an integer ``n``: the ``n``-th person from the image's left, 0-based (``-1`` the
-     rightmost); until a frame holds enough people, nobody is chosen.
+     rightmost); until a frame holds enough people, nobody is chosen;
+   - ``None`` (no choice asked for): ``"center"``.
 2. **Following**: in the next frames, the candidate whose anchor is nearest to the last
    anchor of the tracked person, if it is within ``max_jump`` pixels.
 3. **Lost track**: no candidate within ``max_jump`` -> selection again among that
@@ -52,16 +53,12 @@ from stadnet_keras.pose.keypoints import (
     NECK,
     R_SHOULDER,
     UPPER_BODY,
+    empty_person,
 )
+from stadnet_keras.pose.person import DEFAULT_PERSON, Person, person_rule
 
 _PARTS = KEYPOINT_FIELDS  # body, both 21-point hands, the pose model's hand points
 _UPPER = np.array(UPPER_BODY, dtype=np.int64)
-#: The named person rules (an integer, the rank from the image's left, is the other kind).
-PERSON_RULES = ("center", "largest", "left", "right")
-
-
-def _empty_person() -> dict[str, np.ndarray]:
-    return {name: np.zeros((joints, 3), np.float32) for name, joints in _PARTS}
 
 
 def _stack_people(people, frame: int) -> dict[str, np.ndarray]:
@@ -162,36 +159,13 @@ def selection_scores(body: np.ndarray, anchors: np.ndarray, valid: np.ndarray, w
     return np.where(valid, score, -np.inf)
 
 
-def check_person(person) -> str | int:
-    """Validate a person rule: one of :data:`PERSON_RULES` or an integer (``"2"`` counts as 2).
-
-    Example:
-    >>> check_person("LEFT"), check_person("1"), check_person(-1)
-    ('left', 1, -1)
-    """
-    if isinstance(person, (bool, np.bool_)):
-        raise ValueError(f"`person` must be one of {', '.join(PERSON_RULES)} or an integer. Received: person={person!r}")
-    if isinstance(person, (int, np.integer)):
-        return int(person)
-    text = str(person).strip().lower()
-    if text in PERSON_RULES:
-        return text
-    try:
-        return int(text)
-    except ValueError:
-        raise ValueError(
-            f"`person` must be one of {', '.join(PERSON_RULES)} or an integer (rank from the image's left, "
-            f"0-based). Received: person={person!r}"
-        ) from None
-
-
 def choose_person(
     body: np.ndarray,
     anchors: np.ndarray,
     valid: np.ndarray,
     width: float,
     height: float,
-    person: str | int = "center",
+    person: Person = DEFAULT_PERSON,
 ) -> int:
     """Index of the person the rule picks among ``P`` candidates, or ``-1`` (see the module docstring).
 
@@ -201,7 +175,8 @@ def choose_person(
         valid: ``(P,)`` bool, candidates that can be chosen (a present keypoint).
         width: frame width in pixels.
         height: frame height in pixels.
-        person: ``"center"``, ``"largest"``, ``"left"``, ``"right"`` or an integer.
+        person: ``"center"``, ``"largest"``, ``"left"``, ``"right"``, an integer or
+            ``None`` (``"center"``); see :mod:`stadnet_keras.pose.person`.
 
     Returns:
         The chosen index; ``-1`` when no candidate is valid, or fewer than the integer
@@ -214,7 +189,7 @@ def choose_person(
     >>> choose_person(body, anchors, valid, 640, 480, "left"), choose_person(body, anchors, valid, 640, 480, 1)
     (1, 0)
     """
-    rule = check_person(person)
+    rule = person_rule(person)
     valid = np.asarray(valid, bool)
     if not valid.any():
         return -1
@@ -260,7 +235,7 @@ def track_person(
     width: float = 0,
     height: float = 0,
     max_jump: float | None = None,
-    person: str | int = "center",
+    person: Person = DEFAULT_PERSON,
 ) -> list[dict[str, np.ndarray]]:
     """One person per frame out of OpenPose frames that may hold several people.
 
@@ -275,7 +250,8 @@ def track_person(
             last anchor to a candidate in a later frame; ``None`` = one shoulder width
             of the tracked person (see the module docstring for the fallbacks).
         person: the selection rule, ``"center"`` (default), ``"largest"``, ``"left"``,
-            ``"right"`` or an integer (rank from the image's left; see :func:`choose_person`).
+            ``"right"``, an integer (rank from the image's left; see :func:`choose_person`)
+            or ``None`` (``"center"``).
 
     Returns:
         A list as long as ``frames`` of person dicts (float32 arrays); frames without
@@ -298,7 +274,7 @@ def track_person(
     frames = list(frames)
     if max_jump is not None and not (np.isfinite(max_jump) and max_jump > 0):
         raise ValueError(f"`max_jump` must be a positive number of pixels or None. Received: max_jump={max_jump!r}")
-    person = check_person(person)
+    person = person_rule(person)
     given_size = (float(width or 0), float(height or 0))
     frame_size: list[tuple[float, float]] = []
 
@@ -319,13 +295,13 @@ def track_person(
     last_size = 0.0
     for frame, people in enumerate(frames):
         if people is None or len(people) == 0:
-            chosen.append(_empty_person())
+            chosen.append(empty_person())
             continue
         stacked = _stack_people(people, frame)
         hands = np.concatenate([stacked["hand_left"], stacked["hand_right"]], axis=1)
         anchors, valid = person_anchors(stacked["body"], hands)
         if not valid.any():
-            chosen.append(_empty_person())
+            chosen.append(empty_person())
             continue
         pick = -1
         if last_anchor is not None:
@@ -348,7 +324,7 @@ def track_person(
             else:
                 pick = choose_person(stacked["body"], anchors, valid, *size_of_frame(), person=person)
             if pick < 0:  # fewer people than the integer rule needs
-                chosen.append(_empty_person())
+                chosen.append(empty_person())
                 continue
             last_shoulder_width = 0.0
             last_size = 0.0
@@ -365,8 +341,6 @@ def track_person(
 
 
 __all__ = [
-    "PERSON_RULES",
-    "check_person",
     "choose_person",
     "person_anchors",
     "selection_scores",

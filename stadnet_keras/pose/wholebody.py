@@ -68,6 +68,7 @@ import numpy as np
 
 from stadnet_keras.io import read_json
 from stadnet_keras.pose.keypoints import NUM_BODY_JOINTS, NUM_HAND_JOINTS, PoseSequence
+from stadnet_keras.pose.person import DEFAULT_PERSON, Person
 from stadnet_keras.pose.people import sequence_from_people
 
 #: COCO-WholeBody keypoints per instance (17 body + 6 feet + 68 face + 2 x 21 hands).
@@ -263,7 +264,7 @@ def read_mmpose_people(path, width: int = 0, height: int = 0, score_threshold: f
 
 
 def read_mmpose(path, fps: float = 30.0, width: int = 0, height: int = 0, score_threshold: float = 0.3,
-                choose: str | int = "center") -> PoseSequence:
+                person: Person = DEFAULT_PERSON) -> PoseSequence:
     """Read MMPose COCO-WholeBody predictions (see the module docstring) into a :class:`PoseSequence`.
 
     Args:
@@ -272,8 +273,7 @@ def read_mmpose(path, fps: float = 30.0, width: int = 0, height: int = 0, score_
         width: frame width in pixels (0: unknown).
         height: frame height in pixels (0: unknown).
         score_threshold: keypoints with a lower score are missing.
-        choose: the person followed where a frame holds several
-            (:func:`~stadnet_keras.pose.tracking.track_person`'s ``person`` rule).
+        person: whom to follow where a frame holds several (:mod:`stadnet_keras.pose.person`).
 
     Returns:
         One person per frame.
@@ -282,7 +282,7 @@ def read_mmpose(path, fps: float = 30.0, width: int = 0, height: int = 0, score_
     >>> sequence = read_mmpose("mmpose_out/clip.json", fps=25, width=640, height=480)  # doctest: +SKIP
     """
     frames = read_mmpose_people(path, width=width, height=height, score_threshold=score_threshold)
-    return sequence_from_people(frames, fps=fps, width=width, height=height, source=str(path), choose=choose)
+    return sequence_from_people(frames, fps=fps, width=width, height=height, source=str(path), person=person)
 
 
 __all__ = [

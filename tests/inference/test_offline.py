@@ -131,3 +131,154 @@ def test_full_model_without_config_yaml_comes_from_the_head_config(setup, tmp_pa
     full = full_model_from_run(artifacts)
     assert [layer.name for layer in full.layers if layer.name.startswith("rnn_")] == ["rnn_1"]
     assert full.get_layer("dynamic_fc").units == 8
+
+
+# ----------------------------------------------------------------------------- whom to follow
+WIDE = (800, 240)  # person A on x 0..320, person B on 320..640: B is nearer the centre (x = 400)
+
+
+def people_frames(*sequences):
+    """Per frame, the people of ``sequences`` as person dicts, listed right to left (not in the rule's order)."""
+    return [[{"body": s.body[t], "hand_left": s.hand_left[t], "hand_right": s.hand_right[t]} for s in sequences[::-1]]
+            for t in range(len(sequences[0]))]
+
+
+def write_openpose_people(folder, frames, face=False):
+    from stadnet_keras.pose.openpose import openpose_document
+
+    folder.mkdir(parents=True)
+    documents = {}
+    for t, people in enumerate(frames):
+        document = openpose_document(people)
+        for person in document["people"]:
+            person["face_keypoints_2d"] = [0.0] * 210 if face else []  # pose-format needs the 70 face points
+        documents[t] = document
+        (folder / f"{folder.name}_{t:012d}_keypoints.json").write_text(json.dumps(document))
+    return documents
+
+
+def write_mmpose_people(path, frames):
+    from stadnet_keras.pose.wholebody import BODY25_FROM_WHOLEBODY, WHOLEBODY_HAND_START
+
+    entries = []
+    for t, people in enumerate(frames):
+        instances = []
+        for person in people:
+            points, scores = np.zeros((133, 2)), np.zeros(133)
+            for body_index, wholebody_index in BODY25_FROM_WHOLEBODY.items():
+                points[wholebody_index], scores[wholebody_index] = person["body"][body_index, :2], person["body"][body_index, 2]
+            for name, start in WHOLEBODY_HAND_START.items():
+                points[start : start + 21], scores[start : start + 21] = person[name][:, :2], person[name][:, 2]
+            instances.append({"keypoints": points.tolist(), "keypoint_scores": scores.tolist(), "bbox": [[0, 0, 1, 1]],
+                              "bbox_score": 0.9})
+        entries.append({"frame_id": t, "instances": instances})
+    path.write_text(json.dumps(entries))
+    return path
+
+
+def write_pose_file_people(path, frames):
+    import io
+
+    from pose_format.utils.openpose import load_openpose
+
+    documents = write_openpose_people(path.with_suffix(""), frames, face=True)
+    pose = load_openpose(documents, fps=10, width=WIDE[0], height=WIDE[1])
+    buffer = io.BytesIO()
+    pose.write(buffer)
+    path.write_bytes(buffer.getvalue())
+    return path
+
+
+WRITERS = {
+    "openpose": lambda root, name, frames: (write_openpose_people(root / name, frames), root / name)[1],
+    "mmpose": lambda root, name, frames: write_mmpose_people(root / f"{name}.json", frames),
+    "pose-format": lambda root, name, frames: write_pose_file_people(root / f"{name}.pose", frames),
+}
+
+
+@pytest.fixture(scope="module")
+def two_people(setup):
+    """Two synthetic people side by side in one 800 x 240 video, their pose alone and together in each format."""
+    rng = np.random.default_rng(11)
+    subjects = make_subjects(2, seed=11)
+    clips = [make_video(subject, trajectory, shape, 12, rng) for subject, trajectory, shape in
+             zip(subjects, ("circle", "swipe"), ("5", "A"))]
+    canvas = np.zeros((12, WIDE[1], WIDE[0], 3), np.uint8)
+    canvas[:, :, :320], canvas[:, :, 320:640] = clips[0][0], clips[1][0]
+    left, right = clips[0][1].replace(width=WIDE[0]), clips[1][1].replace(width=WIDE[0])
+    arrays = {}
+    for name in ("body", "hand_left", "hand_right"):
+        shifted = getattr(right, name).copy()
+        shifted[..., 0] += np.where(shifted[..., 2] > 0, 320.0, 0.0)
+        arrays[name] = shifted
+    right = right.replace(**arrays)
+    root = setup["root"] / "two_people"
+    inputs = {}
+    for format, write in WRITERS.items():
+        if format == "pose-format":
+            pytest.importorskip("pose_format", reason="the `formats` extra (pose-format) is not installed")
+        folder = root / format
+        folder.mkdir(parents=True)
+        inputs[format] = {"both": write(folder, "both", people_frames(left, right)),
+                          "left": write(folder, "left", people_frames(left)),
+                          "right": write(folder, "right", people_frames(right))}
+    recognizers = {person: Recognizer.from_run(setup["run"]["run"], depth_estimators=setup["run"]["depth"], person=person)
+                   for person in (0, 1)}
+    return {"video": write_video(root / "two.avi", canvas, fps=10), "inputs": inputs, "recognizers": recognizers}
+
+
+def assert_same_pose(sequence, expected):
+    for name in ("body", "hand_left", "hand_right"):
+        np.testing.assert_array_equal(getattr(sequence, name), getattr(expected, name), err_msg=name)
+
+
+@pytest.mark.parametrize("format", list(WRITERS))
+def test_person_0_is_the_leftmost_through_every_pose_file_format(setup, two_people, format, capsys):
+    from stadnet_keras.pose.formats import read_pose
+    from stadnet_keras.pose.keypoints import NECK
+
+    video, inputs = two_people["video"], two_people["inputs"][format]
+    alone = {side: read_pose(inputs[side], format=format, fps=10, width=WIDE[0], height=WIDE[1]) for side in ("left", "right")}
+    both_necks = (alone["left"].body[:, NECK, 2] > 0) & (alone["right"].body[:, NECK, 2] > 0)
+    neck_x = np.stack([alone[side].body[:, NECK, 0] for side in ("left", "right")])
+    assert both_necks.sum() >= 8 and (np.argmin(neck_x[:, both_necks], axis=0) == 0).all()  # "left" is the leftmost
+    # the default rule follows the other one here, so a lost 0 (`0 or "center"`) shows
+    assert_same_pose(setup["recognizer"].pose(video, inputs["both"], pose_format=format), alone["right"])
+    for person, side in ((0, "left"), (1, "right")):
+        assert_same_pose(two_people["recognizers"][person].pose(video, inputs["both"], pose_format=format), alone[side])
+
+    # end to end: `stadnet predict --person 0 --pose-dir` predicts what the leftmost person alone gives
+    assert cli_main(["predict", str(video), "--run", str(setup["run"]["run"]), "--pose-dir", str(inputs["both"]),
+                     "--pose-format", format, "--person", "0", "--depth-weights", str(setup["run"]["depth_dir"])]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    expected = {side: two_people["recognizers"][0].predict_video(video, pose_dir=inputs[side], pose_format=format)
+                for side in ("left", "right")}
+    assert (printed["dynamic"], printed["static"]) == (expected["left"]["dynamic"], expected["left"]["static"])
+    assert printed["dynamic"] != expected["right"]["dynamic"]  # the two people give different predictions
+
+
+@pytest.mark.mediapipe
+@pytest.mark.slow
+def test_person_0_is_the_leftmost_with_mediapipe_on_real_frames(setup, tmp_path, capsys):
+    """Two real IsoGD signers in one 800 x 240 video (x 0..320 and 400..720): MediaPipe follows the leftmost."""
+    pytest.importorskip("mediapipe", reason="the `mediapipe` extra is not installed")
+    from stadnet_keras.pose.keypoints import NECK
+    from tests.conftest import shared_data_path
+
+    clips = [read_video(shared_data_path("isogd_sample", "train", "001", f"M_{number:05d}.avi"), max_frames=12)[0]
+             for number in (23, 31)]
+    count = min(len(clip) for clip in clips)
+    canvas = np.zeros((count, WIDE[1], WIDE[0], 3), np.uint8)
+    canvas[:, :, :320], canvas[:, :, 400:720] = clips[0][:count], clips[1][:count]
+    video = write_video(tmp_path / "two.avi", canvas, fps=10)
+    run, depth = str(setup["run"]["run"]), setup["run"]["depth"]
+    for person, low, high in ((0, 0, 320), ("center", 400, 720)):  # where that person's Neck must be
+        neck = Recognizer.from_run(run, depth_estimators=depth, person=person).pose(video).body[:, NECK]
+        present = neck[:, 2] > 0
+        assert present.sum() >= count - 2 and ((neck[present, 0] >= low) & (neck[present, 0] < high)).all(), (person, neck)
+    assert cli_main(["predict", str(video), "--run", run, "--person", "0", "--depth-weights",
+                     str(setup["run"]["depth_dir"])]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    for person, same in ((0, True), ("center", False)):
+        expected = Recognizer.from_run(run, depth_estimators=depth, person=person).predict_video(video)
+        assert (printed["dynamic"] == expected["dynamic"]) is same, person

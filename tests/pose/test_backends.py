@@ -50,9 +50,9 @@ def dgs_paths():
 @pytest.fixture(scope="module")
 def backend():
     pytest.importorskip("mediapipe", reason="the `mediapipe` extra is not installed")
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.backends import get_backend
 
-    with MediaPipeHolisticBackend() as instance:  # closed at the end: an open graph can hang the exit
+    with get_backend("mediapipe") as instance:  # closed at the end: an open graph can hang the exit
         yield instance
 
 
@@ -161,10 +161,14 @@ class TestErrors:
         assert not any(person[name].any() for name in person)
 
     def test_closed_backend_and_options(self):
-        from stadnet_keras.pose.backends import MediaPipeHolisticBackend, get_backend
+        from stadnet_keras.pose.backends import PoseBackend, get_backend
+        from stadnet_keras.pose.mediapipe_holistic import MediaPipeHolisticBackend
+        from stadnet_keras.pose.person_lock import PersonLock
 
         instance = get_backend("mediapipe", visibility_threshold=0.6)
-        assert isinstance(instance, MediaPipeHolisticBackend) and instance.get_config()["visibility_threshold"] == 0.6
+        assert isinstance(instance, PersonLock) and isinstance(instance.backend, MediaPipeHolisticBackend)
+        assert isinstance(instance.backend, PoseBackend) and instance.name == "mediapipe"
+        assert instance.get_config()["visibility_threshold"] == 0.6
         instance.close()
         instance.close()  # idempotent
         with pytest.raises(ValueError, match="closed"):
@@ -175,14 +179,14 @@ class TestErrors:
             MediaPipeHolisticBackend(visibility_threshold=1.5)
         for bad in ({"person": "middle"}, {"roi_scale": 0.5}, {"max_people": 0}, {"reacquire_after": -1}):
             with pytest.raises(ValueError, match="Received"):
-                MediaPipeHolisticBackend(**bad)
+                get_backend("mediapipe", **bad)
         with get_backend("mediapipe", person="2") as ranked:
             assert ranked.get_config()["person"] == 2 and ranked.get_config()["roi_scale"] == 5.0
 
     def test_models_that_would_be_downloaded_are_refused(self):
         import mediapipe
 
-        from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+        from stadnet_keras.pose.mediapipe_holistic import MediaPipeHolisticBackend
 
         if (Path(mediapipe.__file__).parent / "modules/pose_landmark/pose_landmark_heavy.tflite").exists():
             pytest.skip("the heavy pose model is installed here, so model_complexity=2 is legitimately allowed")
@@ -191,16 +195,16 @@ class TestErrors:
 
 
 def test_missing_mediapipe_names_the_extra(monkeypatch):
-    from stadnet_keras.pose import backends
+    from stadnet_keras.pose import mediapipe_holistic
 
     monkeypatch.setitem(sys.modules, "mediapipe", None)  # makes `import mediapipe` fail
     with pytest.raises(ImportError, match=r"stadnet-keras\[mediapipe\]"):
-        backends.MediaPipeHolisticBackend()
+        mediapipe_holistic.MediaPipeHolisticBackend()
 
 
 def test_landmark_mapping_hand_worked():
     """Pure mapping, no model: indices, pixel scaling, threshold, frame border, midpoints."""
-    from stadnet_keras.pose.backends import mediapipe_hand_to_openpose, mediapipe_pose_to_body25
+    from stadnet_keras.pose.mediapipe_landmarks import mediapipe_hand_to_openpose, mediapipe_pose_to_body25
 
     landmarks = np.zeros((33, 3), np.float32)
     landmarks[0] = (0.5, 0.25, 0.99)  # nose
@@ -231,7 +235,7 @@ def test_landmark_mapping_hand_worked():
 
 
 def test_pose_model_hand_points_hand_worked():
-    from stadnet_keras.pose.backends import mediapipe_pose_hands
+    from stadnet_keras.pose.mediapipe_landmarks import mediapipe_pose_hands
 
     landmarks = np.zeros((33, 3), np.float32)
     landmarks[15] = (0.5, 0.5, 0.9)  # left wrist
@@ -248,7 +252,7 @@ def test_pose_model_hand_points_hand_worked():
 
 def test_region_helpers_hand_worked():
     """Mapping region pixels back to the frame, the person's box, blanking the others."""
-    from stadnet_keras.pose.backends import _blank_others, _person_box, _shift_person
+    from stadnet_keras.pose.person_lock import _blank_others, _person_box, _shift_person
 
     person = {"body": np.array([[10, 20, 0.9], [0, 0, 0], [95, 5, 0.5]], np.float32),
               "hand_left": np.array([[30, 40, 1.0]], np.float32)}

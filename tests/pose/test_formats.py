@@ -108,15 +108,15 @@ def test_the_recognizer_reads_any_format_at_the_video_size(tmp_path, inputs):
 def holistic_run(tmp_path_factory):
     pytest.importorskip("mediapipe", reason="the `mediapipe` extra is not installed")
     from tests.conftest import shared_data_path
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.backends import get_backend
     from stadnet_keras.pose.landmarks_json import record_mediapipe_json
 
     clip = shared_data_path("isogd_sample", "train", "001", "M_00003.avi")
     folder = tmp_path_factory.mktemp("holistic")
     # person=None: Holistic on the whole frame, as pose-format runs it and as the JSON stores it
-    with MediaPipeHolisticBackend(person=None) as backend:  # closed at the end: an open graph can hang the exit
-        reference = backend.extract_video(clip, max_frames=20)
-        landmarks = record_mediapipe_json(clip, folder / "M_00003.json", backend=backend, max_frames=20)
+    with get_backend("mediapipe", person=None) as extractor:  # closed at the end: an open graph can hang the exit
+        reference = extractor.extract_video(clip, max_frames=20)
+        landmarks = record_mediapipe_json(clip, folder / "M_00003.json", backend=extractor.backend, max_frames=20)
     return clip, reference, landmarks, folder
 
 

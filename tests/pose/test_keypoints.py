@@ -272,11 +272,11 @@ class TestFormats:
         frames, _ = read_openpose_people(tmp_path)
         assert [len(people) for people in frames] == [0, 2, 1]
         np.testing.assert_array_equal(frames[1][1]["body"], second)
-        by_index = read_openpose_dir(tmp_path, person=1)
+        by_index = read_openpose_dir(tmp_path, list_index=1)
         assert not by_index.body[0].any() and not by_index.body[2].any()  # no person 1 there
         np.testing.assert_array_equal(by_index.body[1], second)
-        np.testing.assert_array_equal(read_openpose_dir(tmp_path, person=0).body[1], first)
-        tracked = read_openpose_dir(tmp_path)  # default "track": one of the people, never a mix
+        np.testing.assert_array_equal(read_openpose_dir(tmp_path, list_index=0).body[1], first)
+        tracked = read_openpose_dir(tmp_path)  # default: one person followed, never a mix
         assert not tracked.body[0].any()
         assert any(np.array_equal(tracked.body[1], body) for body in (first, second))
 
@@ -292,7 +292,7 @@ class TestFormats:
         assert [path.name for path in paths] == [f"clip_{index:012d}_keypoints.json" for index in range(7)]
         assert json.loads(paths[4].read_text())["people"] == []
         assert json.loads(paths[0].read_text())["version"] == 1.3
-        again = read_openpose_dir(tmp_path / "out", fps=25, width=640, height=480, person=0)
+        again = read_openpose_dir(tmp_path / "out", fps=25, width=640, height=480, list_index=0)
         for name in ("body", "hand_left", "hand_right"):
             assert np.array_equal(getattr(again, name), getattr(sequence, name)), name
         assert not list((tmp_path / "out").glob("*.tmp"))  # atomic writes leave no temporaries

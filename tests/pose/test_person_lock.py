@@ -1,4 +1,5 @@
-"""Person-locked MediaPipe on scenes with several people, built from real single-person IsoGD clips.
+"""The person lock around a pose backend: any backend (a toy one that sees bright boxes as people),
+then person-locked MediaPipe on scenes with several people, built from real single-person IsoGD clips.
 
 Two sample clips (``M_00023``, a woman, and ``M_00031``, a man; 320 x 240, 10 fps) are
 combined into multi-person videos:
@@ -23,15 +24,99 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stadnet_keras.pose.keypoints import L_SHOULDER, NECK, R_SHOULDER
+from stadnet_keras.pose.keypoints import L_SHOULDER, NECK, NOSE, R_SHOULDER, empty_person
 
-pytestmark = [pytest.mark.mediapipe, pytest.mark.slow]
 
 FRAMES = 16
 LEFT_CLIP, RIGHT_CLIP = 23, 31
 WIDTH = 320
 
 
+# --------------------------------------------------------------------------- any backend
+class BoxBackend:
+    """A :class:`~stadnet_keras.pose.backends.PoseBackend` that sees every bright box as a person, the largest first.
+
+    A box ``(x, y, w, h)`` is a person with the Nose at ``(x + w/2, y + 0.1 h)``, the Neck at
+    ``(x + w/2, y + 0.3 h)`` and the shoulders at ``x + 0.2 w`` / ``x + 0.8 w`` on the Neck's
+    row. ``track`` follows whoever is largest in its image, as a backend re-detecting on
+    its own would; only the lock can keep it on a smaller person.
+    """
+
+    name = "boxes"
+
+    def __init__(self):
+        self.resets = 0
+
+    @staticmethod
+    def people(image):
+        import cv2
+
+        count, _, stats, _ = cv2.connectedComponentsWithStats((image.max(axis=2) > 127).astype(np.uint8))
+        boxes = sorted((tuple(int(v) for v in stats[label, :4]) for label in range(1, count)), key=lambda b: -b[2] * b[3])
+        people = []
+        for x, y, w, h in boxes:
+            body = np.zeros((25, 3), np.float32)
+            body[NOSE] = (x + w / 2, y + 0.1 * h, 1)
+            body[NECK] = (x + w / 2, y + 0.3 * h, 1)
+            body[R_SHOULDER] = (x + 0.2 * w, y + 0.3 * h, 1)
+            body[L_SHOULDER] = (x + 0.8 * w, y + 0.3 * h, 1)
+            outline = np.array([(x, y, 1), (x + w - 1, y + h - 1, 1)], np.float32)
+            people.append({"body": body, "outline": outline})
+        return people
+
+    def track(self, image):
+        people = self.people(image)
+        return {**empty_person(), "body": people[0]["body"]} if people else empty_person()
+
+    def detect(self, image):
+        people = self.people(image)
+        return people[0] if people else None
+
+    def reset(self):
+        self.resets += 1
+
+    def close(self):
+        pass
+
+    def get_config(self):
+        return {}
+
+
+def box_scene(frames=6):
+    """640 x 240: a person at the left (80 x 100 px) and a larger one right beside them (250 x 240).
+
+    Part of the large person falls into the small one's region, more of it than the small one
+    shows there: only blanking the others out keeps the backend on the small person.
+    """
+    scene = np.zeros((frames, 240, 640, 3), np.uint8)
+    scene[:, 100:200, 100:180] = 255
+    scene[:, :, 222:472] = 255
+    return scene, 140.0  # the small person's Neck x, from the drawing
+
+
+def test_any_backend_gets_person_choice_from_the_lock():
+    from stadnet_keras.pose.backends import PoseBackend
+    from stadnet_keras.pose.person_lock import PersonLock
+
+    assert isinstance(BoxBackend(), PoseBackend)
+    scene, small_neck_x = box_scene()
+    large_neck_x = 222 + 250 / 2
+    # alone, the backend follows the large person; locked, every rule picks its person
+    for person, expected in ((None, large_neck_x), ("left", small_neck_x), (0, small_neck_x), (1, large_neck_x),
+                             ("right", large_neck_x), ("largest", large_neck_x)):
+        with PersonLock(BoxBackend(), person=person) as extractor:
+            sequence = extractor.extract_frames(scene, fps=10)
+        np.testing.assert_allclose(sequence.body[:, NECK, 0], np.broadcast_to(expected, (len(scene),)), err_msg=str(person))
+        assert (sequence.body[:, NECK, 2] == 1).all()
+    with PersonLock(BoxBackend(), person="left") as extractor:
+        extractor.extract_frames(scene, fps=10)
+        # the small person is followed on a region of the frame, the large one blanked out of it
+        x0, y0, side = extractor.last_region
+        assert side < 640 and x0 < 222 < x0 + side  # the large person is partly inside the region
+        assert extractor.get_config() == {"person": "left", "roi_scale": 5.0, "max_people": 4, "reacquire_after": 10}
+
+
+# --------------------------------------------------------------------------- real MediaPipe
 def clip_frames(shared_data, number):
     from stadnet_keras.video import read_video
 
@@ -50,9 +135,9 @@ def clips():
 
 
 def extract(frames, **kwargs):
-    from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+    from stadnet_keras.pose.backends import get_backend
 
-    with MediaPipeHolisticBackend(**kwargs) as backend:
+    with get_backend("mediapipe", **kwargs) as backend:
         return backend.extract_frames(frames, fps=10.0)
 
 
@@ -81,6 +166,8 @@ def assert_on_person(sequence, reference, shift_x=0.0, absent=()):
             assert abs(neck[0] - side_centre) < WIDTH / 2, f"frame {frame}: Neck {neck[:2]} is on the other side"
 
 
+@pytest.mark.mediapipe
+@pytest.mark.slow
 def test_side_by_side_left_and_right(clips, references):
     scene = np.concatenate(clips, axis=2)  # 640 x 240, two people
     left = extract(scene, person="left")
@@ -90,6 +177,8 @@ def test_side_by_side_left_and_right(clips, references):
     assert_on_person(extract(scene, person=1), references[1], shift_x=WIDTH)
 
 
+@pytest.mark.mediapipe
+@pytest.mark.slow
 def test_second_person_pasted_into_a_corner_for_a_while(clips, references):
     import cv2
 
@@ -100,6 +189,8 @@ def test_second_person_pasted_into_a_corner_for_a_while(clips, references):
     assert_on_person(extract(scene), references[0])  # person="center", the default
 
 
+@pytest.mark.mediapipe
+@pytest.mark.slow
 def test_chosen_person_leaves_and_comes_back(clips, references):
     scene = np.concatenate(clips, axis=2)
     gone = range(5, 9)

@@ -2,7 +2,7 @@
 
 Real OpenPose output of one person (the DGS and PSL clips) is scaled and shifted onto a
 larger canvas, two people per frame, written as OpenPose JSON with the people of each
-frame in shuffled order, and read back with ``read_openpose_dir(person="track")``.
+frame in shuffled order, and read back with ``read_openpose_dir`` (which follows one person).
 """
 
 import json
@@ -13,7 +13,8 @@ import pytest
 from stadnet_keras.pose.keypoints import L_SHOULDER, NECK, R_SHOULDER, UPPER_BODY
 from stadnet_keras.io import atomic_write_text
 from stadnet_keras.pose.openpose import openpose_document, read_openpose_dir, read_openpose_people
-from stadnet_keras.pose.tracking import check_person, choose_person, person_anchors, track_person
+from stadnet_keras.pose.person import check_person
+from stadnet_keras.pose.tracking import choose_person, person_anchors, track_person
 
 CANVAS = (1280, 720)
 PARTS = ("body", "hand_left", "hand_right")
@@ -278,10 +279,19 @@ class TestPersonRules:
         assert choose_person(bodies, *person_anchors(bodies), *CANVAS, person=3) == -1
         assert choose_person(bodies, *person_anchors(bodies), *CANVAS, person=-4) == -1
 
-    @pytest.mark.parametrize("bad", ["middle", "", 1.5, True, None])
+    @pytest.mark.parametrize("bad", ["middle", "", 1.5, True, np.bool_(False), "track"])
     def test_bad_rules_raise(self, bad):
         with pytest.raises(ValueError, match="`person` must be one of center, largest, left, right or an integer.*Received"):
             check_person(bad)
+
+    def test_none_asks_for_no_choice_and_the_trackers_follow_the_default(self, scene):
+        assert check_person(None) is None and check_person(" None ") is None
+        bodies = np.stack([person["body"] for person in scene[0]])
+        anchors, valid = person_anchors(bodies)
+        assert choose_person(bodies, anchors, valid, *CANVAS, person=None) == choose_person(
+            bodies, anchors, valid, *CANVAS, person="center")
+        for chosen, expected in zip(track_person(scene, *CANVAS, person=None), track_person(scene, *CANVAS)):
+            assert_same_person(chosen, expected)
 
 
 class TestAnchorsAndErrors:
