@@ -67,7 +67,8 @@ def _keras_call(model, inputs):
 
 def measure_part(model, name: str, folder: Path, repeats: int, variants) -> dict:
     """Export ``model`` in each variant, then time Keras and every export on one batch-1 input."""
-    from stadnet_keras.inference.export import export_model, input_specs, load_exported, parity, sample_inputs
+    from stadnet_keras.inference.export import parity, sample_inputs
+    from stadnet_keras.inference.export_formats import export_model, input_specs, load_exported
 
     inputs = sample_inputs(input_specs(model, 1), seed=1)
     figures = {"parameters": int(model.count_params())}
@@ -116,7 +117,7 @@ class _ExportedHead:
 def accuracy_cost(head, folder: Path, embeddings, split: str, variants) -> dict:
     """Top-1 % of the Keras head and of each exported variant on ``split`` of ``embeddings``."""
     from stadnet_keras.evaluation.evaluate import model_input_names, predict_split
-    from stadnet_keras.inference.export import load_exported
+    from stadnet_keras.inference.export_formats import load_exported
 
     reference = predict_split(head, embeddings, split=split)
     labels = reference["labels"]

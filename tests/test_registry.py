@@ -1,4 +1,4 @@
-"""The one registry idiom (stadnet_keras.registry)."""
+"""The one registry idiom (stadnet_keras.registry) and the four registries built on it."""
 
 import subprocess
 import sys
@@ -58,3 +58,17 @@ def test_lazy_entries_are_imported_on_first_use_only():
     output = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
     assert output.split() == ["False", "a", "rational", "number", "colorsys", "1/2", "colorsys"]
 
+
+def test_the_package_registries_follow_their_protocols():
+    from stadnet_keras.cli import COMMANDS
+    from stadnet_keras.inference.export_formats import FORMATS
+    from stadnet_keras.pose.backends import BACKENDS
+    from stadnet_keras.pose.formats import FORMAT_CHOICES, POSE_FORMATS
+
+    assert list(BACKENDS) == ["mediapipe"]
+    assert FORMAT_CHOICES == ("auto", "openpose", "mmpose", "mediapipe-json", "pose-format")
+    assert list(FORMATS) == ["savedmodel", "tflite", "onnx"]
+    for registry in (BACKENDS, POSE_FORMATS, FORMATS, COMMANDS):
+        for name in registry:
+            registry.get(name)  # imports it and checks every member of the registry's protocol
+            assert registry.help(name), (registry, name)

@@ -15,10 +15,12 @@ import argparse
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``stadnet export``."""
-    from stadnet_keras.inference.export import DEFAULT_OPSET, FORMATS, PARTS, QUANTIZATIONS  # NumPy only, no TensorFlow
+    from stadnet_keras.inference.export import PARTS  # NumPy only, no TensorFlow
+    from stadnet_keras.inference.export_formats import DEFAULT_OPSET, FORMATS, QUANTIZATIONS
 
     parser.add_argument("--run", required=True, metavar="RUN", help="training run directory (head.keras, static_detector.keras, ...)")
-    parser.add_argument("--format", required=True, choices=list(FORMATS), help="savedmodel (TensorFlow), tflite (LiteRT) or onnx")
+    parser.add_argument("--format", required=True, choices=list(FORMATS),
+                        help="; ".join(f"{name}: {FORMATS.help(name)}" for name in FORMATS))
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the exported model and its .card.json")
     parser.add_argument("--part", default="head", choices=PARTS,
                         help="head (on precomputed embeddings), detector (one hand crop) or full (crops + pose); default head")

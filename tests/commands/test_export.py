@@ -16,7 +16,7 @@ def run_dir(tmp_path_factory):
 
 
 def test_export_tflite_head_from_the_command_line(tmp_path, run_dir, capsys):
-    from stadnet_keras.inference.export import load_exported
+    from stadnet_keras.inference.export_formats import load_exported
 
     out = tmp_path / "exports"
     assert main(["export", "--run", str(run_dir), "--format", "tflite", "--part", "head", "--out", str(out)]) == 0

@@ -29,14 +29,8 @@ import json
 import numpy as np
 import pytest
 
-from stadnet_keras.inference.export import (
-    export_model,
-    export_run,
-    input_specs,
-    load_exported,
-    parity,
-    sample_inputs,
-)
+from stadnet_keras.inference.export import export_run, parity, sample_inputs
+from stadnet_keras.inference.export_formats import export_model, input_specs, load_exported
 from tests.keras_helpers import TINY_EMBEDDING_DIM, tiny_stadnet_kwargs
 
 FLOAT32_ATOL = 1e-5
