@@ -23,7 +23,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "stadnet_keras"
 
 STAGES = [
     {"io", "locks", "video", "config", "metrics", "figures", "exports", "batching", "failures", "meters", "parameters",
-     "progress", "workers"},
+     "progress", "registry", "workers"},
     {"pose"},
     {"depth", "hands", "spotting", "render"},
     {"clip"},

@@ -208,7 +208,7 @@ def prepare_dataset(
     started = time.perf_counter()
     config = config or PreparationConfig()
     if config.person is not None:
-        from stadnet_keras.pose.tracking import check_person
+        from stadnet_keras.pose.person import check_person
 
         config = dataclasses.replace(config, person=check_person(config.person))
     records, shard = shard_records(list(records), shard)

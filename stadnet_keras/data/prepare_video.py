@@ -106,9 +106,9 @@ class VideoProcessor:
     @property
     def backend(self):
         if self._backend is None:
-            from stadnet_keras.pose.backends import MediaPipeHolisticBackend
+            from stadnet_keras.pose.backends import get_backend
 
-            self._backend = MediaPipeHolisticBackend(**{"person": self.config.person, **self.config.mediapipe})
+            self._backend = get_backend("mediapipe", **{"person": self.config.person, **self.config.mediapipe})
         return self._backend
 
     def close(self) -> None:
@@ -128,7 +128,7 @@ class VideoProcessor:
             raise VideoFailure("pose_missing", f"{folder}: no OpenPose *_keypoints.json folder (nor {folder.name}.json / .pose) for this video")
         try:
             sequence = read_pose(source, fps=fps, width=width, height=height,
-                                 choose="center" if self.config.person is None else self.config.person)
+                                 person=self.config.person)
         except ValueError as error:
             raise VideoFailure("pose_invalid", str(error))
         if len(sequence) < frames.shape[0]:

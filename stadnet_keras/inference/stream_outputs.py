@@ -215,7 +215,7 @@ def pose_file_keypoints(path, fps: float, width: int, height: int, pose_format: 
     from stadnet_keras.pose.formats import read_pose
 
     sequence = read_pose(path, format=pose_format, fps=fps, width=width, height=height,
-                         choose="center" if person is None else person)
+                         person=person)
     if sequence.height and sequence.height != height:
         raise ValueError(f"{path}: the pose is for frames of {sequence.height} rows, the video has {height}. Received: {sequence.height}")
     return [
