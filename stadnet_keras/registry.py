@@ -131,6 +131,16 @@ class Registry:
             self._resolved[name] = target
         return self._resolved[name]
 
+    def unregister(self, name: str) -> None:
+        """Remove ``name`` (a plug-in or a test that registered it for a while).
+
+        Raises:
+            ValueError: ``name`` is not registered.
+        """
+        self._check(name)
+        del self._entries[name]
+        self._resolved.pop(name, None)
+
     def help(self, name: str) -> str:
         """The help text of ``name`` (without importing it)."""
         self._check(name)

@@ -36,24 +36,23 @@ def test_failure_of_an_exception_and_the_file_names():
     assert {"video_missing", "video_unreadable", "duplicate_output", "pose_invalid", "error"} <= set(FAILURE_REASONS)
 
 
-def test_prepare_and_extract_pose_write_the_same_schema(tmp_path, monkeypatch):
+def test_prepare_and_extract_pose_write_the_same_schema(tmp_path, request):
     """Both writers' files read back with the same columns, reasons from the one set."""
     from stadnet_keras.config import PreparationConfig
     from stadnet_keras.data.prepare import prepare_dataset
     from stadnet_keras.data.records import VideoRecord
     from stadnet_keras.pose.backends import BACKENDS
     from stadnet_keras.pose.extract import extract_videos
-    from tests.pose.extract_helpers import ScriptedBackend
+    from tests.pose.extract_helpers import ScriptedBackend, write_videos
 
     prepared = prepare_dataset([VideoRecord("missing.avi", 0, "train", root=str(tmp_path))], tmp_path / "features.h5",
                                ["a"], PreparationConfig(crop_size=75), progress=False)
     prepare_rows = read_failures(prepared.failures_path)
 
-    monkeypatch.setitem(BACKENDS, "scripted", ScriptedBackend)
-    videos = tmp_path / "videos"
-    videos.mkdir()
-    for name in ("fine.avi", "bad.avi", "fine.mp4"):  # fine.mp4: the same output folder as fine.avi
-        (videos / name).write_bytes(b"x")
+    BACKENDS.register("scripted", ScriptedBackend)
+    request.addfinalizer(lambda: BACKENDS.unregister("scripted"))
+    # fine.mp4: the same output folder as fine.avi
+    videos = write_videos(tmp_path / "videos", "fine.avi", "bad.avi", "fine.mp4")
     extracted = extract_videos(videos, tmp_path / "pose", backend="scripted", progress=False)
     extract_rows = read_failures(tmp_path / "pose" / FAILURES_FILE)
 

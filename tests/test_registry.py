@@ -34,6 +34,12 @@ def test_register_get_and_order():
         shapes.get("circle")
     with pytest.raises(ValueError, match="already registered.*Received"):
         shapes.register("square", Square)
+    shapes.unregister("square")  # a plug-in (or a test) that registered an entry for a while
+    assert shapes.names() == ("triangle",)
+    with pytest.raises(ValueError, match="Received: 'square'"):
+        shapes.get("square")
+    shapes.register("square", Square)  # and may register it again
+    assert shapes.get("square") is Square
 
 
 def test_entries_missing_a_protocol_member_are_refused_when_resolved():

@@ -8,14 +8,11 @@ from pathlib import Path
 from stadnet_keras.failures import read_failures
 from stadnet_keras.pose.extract import DONE_MARKER, FAILURES_FILE
 from tests.faults.data_helpers import PROJECT, check_workers_end_with_parent
-from tests.pose.extract_helpers import FOLDER, PARENT
+from tests.pose.extract_helpers import FOLDER, PARENT, write_videos
 
 
 def _videos(folder, *names):
-    folder.mkdir(parents=True, exist_ok=True)
-    for name in names:  # the scripted backend never reads them
-        (folder / name).write_bytes(b"not decoded" * 10)
-    return folder
+    return write_videos(folder, *names)
 
 
 def _parent(tmp_path, videos, out, workers, folder):
