@@ -9,7 +9,7 @@ comma := ,
 EXTRAS := mediapipe,dev,notebooks,export,formats
 LOCK := requirements.lock
 
-.PHONY: install lock test test-latest demo train-chalearn train-praxis notebooks bench lint clean
+.PHONY: install lock test test-cluster slurm test-latest demo train-chalearn train-praxis notebooks bench lint clean
 
 # Every install goes through the committed lock (pip constraints): make test, make demo
 # and CI get exactly the versions the suite passed with.
@@ -26,6 +26,19 @@ install: $(STAMP)
 TEST_WORKERS ?= 4
 test: $(STAMP)
 	$(PY) -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n auto --maxprocesses=$(TEST_WORKERS) --dist loadfile) tests
+
+# The Slurm recipe (tools/slurm) on a one-node Slurm cluster that the tests start on this machine
+# (tests/cluster/, marker `cluster`; root). `make test` runs them too where Slurm is installed (CI:
+# .ci/run installs it) and skips them, saying why, where it is not. `make slurm` installs Debian's
+# packages when they are missing (root; 3.8 MB, ~5 s).
+SLURM_PACKAGES := slurm-wlm munge
+slurm:
+	@command -v slurmctld > /dev/null || { if [ "$$(id -u)" = 0 ]; then apt-get update -qq && \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends $(SLURM_PACKAGES) > /dev/null; \
+		else echo "make slurm: not root; install $(SLURM_PACKAGES) (Debian) for the cluster tests"; fi; }
+
+test-cluster: $(STAMP) slurm
+	$(PY) -m pytest -q -rs -m cluster tests/cluster
 
 demo: $(STAMP)
 	$(VENV)/bin/stadnet demo --out demo_output
