@@ -1,6 +1,7 @@
-"""All of IsoGD on paper and in simulation (issue 15): measured per-video costs -> wall time and disk for 47,933 videos.
+"""All of IsoGD on paper and in simulation: measured per-video costs -> wall time and disk for 47,933 videos.
 
     .venv/bin/python benchmarks/project_isogd.py [--videos 100] [--embed-videos 12] [--real-videos 6] [--json out.json]
+        [--gpu-check benchmarks/out/gpu_check/gpu_check.json]
 
 Simulation, on a synthetic set of the real IsoGD geometry (320 x 240, 10 fps, 32-48
 frames; ``stadnet_keras.data.synthetic`` with its OpenPose JSON, so no MediaPipe), every
@@ -11,7 +12,8 @@ stage in this process, one worker, CPU-seconds by ``time.process_time`` (all thr
 2. ``prepare --embed`` with a 224-px Inception V3 detector (random weights: the cost
    does not depend on them) on the first ``--embed-videos`` videos, and ``stadnet embed``
    of the lzf file on the same videos: CPU-s per video, bytes per video;
-3. one training epoch of the paper-size head (3 x LSTM 1024, T = 40, batch 16) on the
+3. one training epoch of the paper-size head (3 x LSTM 1024, T = 40, batch 16; the widths are the
+   authors' released code's, the paper states none) on the
    embeddings of all videos (embeddings copied to the size of the set): CPU-s per video;
 4. ``--shard 1/2`` + ``--shard 2/2`` + ``stadnet merge`` of the jpeg store: merge seconds per video;
 5. reading: decode cost per crop (JPEG / PNG) against reading the LZF arrays.
@@ -20,13 +22,19 @@ Real clips (``../shared/data/isogd_sample``, skipped when absent): ``prepare`` w
 MediaPipe backend at 224 px on ``--real-videos`` clips (the cost that dominates), and the
 bytes per video and PSNR of their crops re-encoded as JPEG / PNG.
 
-Projection (printed as a Markdown table, assumptions listed under it): see
-:func:`project`. Nothing is written into the project (``--out``, default a temporary folder).
+Projection (printed as Markdown tables, each figure's source under them: measured here,
+measured by ``benchmarks/gpu_check.sh`` on the machine it ran on, or assumed): see
+:func:`project`. Without ``--gpu-check`` the GPU machine's figures are assumed (a GPU 20x
+this CPU on the CNN and the head, prepare scaling linearly to 14 workers); with
+``--gpu-check gpu_check.json`` they are that run's measured embed crops/s, head-training
+videos/s and prepare videos/s. Nothing is written into the project (``--out``, default a
+temporary folder).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -50,7 +58,8 @@ CORES_PER_WORKER = 1.15
 #: CPU-seconds per video assumed to scale linearly to 14 workers (14 x 1.15 = 16.1 cores).
 BIG_CORES, BIG_WORKERS = 16, 14
 #: Speed-up of the CNN (Inception V3 on the crops) and of head training on one data-centre
-#: GPU over this CPU, *assumed*, not measured (no GPU was lent to this task): the paper
+#: GPU over this CPU, *assumed*, not measured (no GPU was lent so far; ``benchmarks/gpu_check.sh``
+#: measures both, and ``--gpu-check`` replaces this factor by its figures): the paper
 #: gives 57.17 ms per video for the head on a GTX 1080 against 446 ms for the same head
 #: here (README, export table: 7.8x for a 2016 consumer GPU); we assume 20x for a current
 #: one on both the detector and the head. The projection shows how little it matters:
@@ -231,8 +240,40 @@ def real_clips(out: Path, data: Path, videos: int, size: int = 224) -> dict | No
     return result
 
 
-def project(simulated: dict, real: dict | None, machines: int = 4) -> tuple[str, dict]:
-    """Wall time and disk of all of IsoGD from the per-video figures (Markdown table, figures)."""
+def gpu_check_rates(figures: dict) -> dict:
+    """The rates the projection takes from ``benchmarks/gpu_check.py``'s JSON (the fastest precision of each stage).
+
+    Returns:
+        ``{"machine", "embed_crops_per_s", "embed_precision", "train_videos_per_s", "train_precision",
+        "train_batch", "prepare_videos_per_s", "prepare_workers"}``; ``prepare_videos_per_s`` is the
+        start-up-free rate after the first video, ``None`` when prepare was not measured.
+    """
+    embed_precision, embed = max(figures["embed"].items(), key=lambda item: item[1]["crops_per_s"])
+    train_precision, train = max(figures["head_training"].items(), key=lambda item: item[1]["videos_per_s"])
+    prepare = figures.get("prepare") or {}
+    machine = figures["device"]
+    return {"machine": f"{machine['device']}, {machine['cores']} cores", "embed_crops_per_s": embed["crops_per_s"],
+            "embed_precision": embed_precision, "embed_size": embed["size"], "train_videos_per_s": train["videos_per_s"],
+            "train_precision": train_precision, "train_batch": train["batch_size"],
+            "prepare_videos_per_s": prepare.get("steady_videos_per_s"), "prepare_workers": prepare.get("workers")}
+
+
+def project(simulated: dict, real: dict | None, machines: int = 4, gpu_check: dict | None = None) -> tuple[str, dict]:
+    """Wall time and disk of all of IsoGD from the per-video figures (Markdown table, figures).
+
+    Args:
+        simulated: :func:`simulate`'s figures (this machine, CPU).
+        real: :func:`real_clips`'s figures, or ``None`` (then the synthetic prepare cost).
+        machines: n of the many-machine row.
+        gpu_check: ``benchmarks/gpu_check.py``'s JSON: the GPU-machine rows then use its measured
+            embed crops/s, head-training videos/s and prepare videos/s instead of the assumed
+            GPU speed-up and linear scaling to 14 workers (what stays assumed is listed).
+
+    Returns:
+        ``(Markdown tables with the measured / assumed list, figures)``.
+    """
+    from stadnet_keras.config import load_config
+
     prepare_cpu = real["cpu_per_video"] if real else simulated["prepare_lzf"]["cpu_per_video"]
     source = "MediaPipe prepare of real IsoGD clips" if real else "synthetic prepare (OpenPose JSON: no MediaPipe!)"
     cnn_cpu = simulated["prepare_embed"]["cnn_cpu_per_video"]
@@ -243,18 +284,47 @@ def project(simulated: dict, real: dict | None, machines: int = 4) -> tuple[str,
     embed_bytes = simulated["prepare_embed"]["bytes_per_video"]
     N = ISOGD_VIDEOS
     hours = 1 / 3600.0
+    crops_per_video = 2 * load_config("chalearn").prepare.sequence_length  # both hands, every frame: an upper bound
+    here = "this machine (2 cores, CPU)"
+    sources = {"prepare CPU-s per video": f"measured, {here}: {prepare_cpu:.2f} ({source})",
+               "CNN CPU-s per video": f"measured, {here}: {cnn_cpu:.2f}",
+               "training CPU-s per video": f"measured, {here}: {train_cpu:.3f}",
+               "merge s per video": f"measured, {here}: {merge * 1000:.1f} ms",
+               "2 workers": f"measured, {here} idle: {CORES_TWO_WORKERS} cores busy"}
+    rates = gpu_check_rates(gpu_check) if gpu_check else None
+    if rates is None:
+        big = f"{BIG_CORES} cores + 1 GPU, {BIG_WORKERS} workers (assumed)"
+        big_prepare, big_embed, big_epoch = N * prepare_cpu / BIG_CORES, N * cnn_cpu / GPU_SPEEDUP, N * train_cpu / GPU_SPEEDUP
+        sources["GPU speed-up (CNN, head training)"] = f"assumed: {GPU_SPEEDUP:.0f}x this CPU (no GPU measured)"
+        sources[f"scaling to {BIG_WORKERS} workers"] = f"assumed: linear ({BIG_CORES} cores busy)"
+    else:
+        big = f"{rates['machine']} (gpu_check)"
+        big_embed = N * crops_per_video / rates["embed_crops_per_s"]
+        big_epoch = N / rates["train_videos_per_s"]
+        sources["embed crops/s"] = (f"measured, {rates['machine']}: {rates['embed_crops_per_s']:.0f} "
+                                    f"({rates['embed_precision']}, {rates['embed_size']} px), x {crops_per_video} crops "
+                                    f"a video (both hands, every frame: an upper bound)")
+        sources["head training videos/s"] = (f"measured, {rates['machine']}: {rates['train_videos_per_s']:.0f} "
+                                             f"({rates['train_precision']}, batch {rates['train_batch']})")
+        if rates["prepare_videos_per_s"]:
+            big_prepare = N / rates["prepare_videos_per_s"]
+            sources["prepare videos/s"] = (f"measured, {rates['machine']}: {rates['prepare_videos_per_s']:.2f} with "
+                                           f"--workers {rates['prepare_workers']} (after the first video)")
+        else:
+            big_prepare = N * prepare_cpu / BIG_CORES
+            sources[f"scaling to {BIG_WORKERS} workers"] = "assumed: linear (no prepare rate from gpu_check)"
 
-    def row(name, cores, gpu, machines=1):
-        """Seconds of each stage: CPU stages over ``cores x machines``, GPU stages over one GPU per machine."""
-        prepare = N * prepare_cpu / (cores * machines)
-        embed = N * cnn_cpu / (GPU_SPEEDUP * machines) if gpu else N * cnn_cpu / (cores * machines)
-        epoch = N * train_cpu / GPU_SPEEDUP if gpu else N * train_cpu / cores  # one machine trains
-        merged = N * merge if machines > 1 else 0.0
-        return name, prepare * hours, embed * hours, merged * hours, (prepare + embed + merged) * hours, epoch * hours
+    def row(name, prepare, embed, epoch, count=1):
+        """Hours of each stage: prepare and embed split over ``count`` machines, merge after them, one machine trains."""
+        merged = N * merge if count > 1 else 0.0
+        return (name, prepare / count * hours, embed / count * hours, merged * hours,
+                (prepare / count + embed / count + merged) * hours, epoch * hours)
 
-    rows = [row("this machine: 2 cores, 2 workers", CORES_TWO_WORKERS, False),
-            row(f"{BIG_CORES} cores + 1 GPU, {BIG_WORKERS} workers", BIG_CORES, True),
-            row(f"{machines} x ({BIG_CORES} cores + 1 GPU), --shard i/{machines} + merge", BIG_CORES, True, machines)]
+    rows = [row("this machine: 2 cores, 2 workers", N * prepare_cpu / CORES_TWO_WORKERS, N * cnn_cpu / CORES_TWO_WORKERS,
+                N * train_cpu / CORES_TWO_WORKERS),
+            row(big, big_prepare, big_embed, big_epoch),
+            row(f"{machines} x the row above, --shard i/{machines} + merge", big_prepare, big_embed, big_epoch, machines)]
+    sources["shards"] = "assumed: independent, each machine as the row above (no communication); merge on one machine"
     lines = ["| machine | prepare (h) | embed on crops (h) | merge (h) | features + embeddings (h) | one training epoch (h) |",
              "|---|---:|---:|---:|---:|---:|"]
     for name, *values in rows:
@@ -265,8 +335,10 @@ def project(simulated: dict, real: dict | None, machines: int = 4) -> tuple[str,
     per_video = {"lzf features": lzf_bytes, "jpeg features (q90)": jpeg_bytes, "embeddings (float16, 1024-d)": embed_bytes}
     for name, total in disk.items():
         lines.append(f"| {name} | {per_video[name] / 1e6:.2f} MB | {total / 1e9:.0f} GB |")
+    lines += ["", "| figure | source |", "|---|---|"] + [f"| {name} | {text} |" for name, text in sources.items()]
     figures = {"prepare_cpu_per_video": prepare_cpu, "prepare_source": source, "cnn_cpu_per_video": cnn_cpu,
                "train_cpu_per_video": train_cpu, "merge_seconds_per_video": merge, "disk_bytes": disk,
+               "gpu_check": rates, "sources": sources,
                "rows": [dict(zip(("machine", "prepare_h", "embed_h", "merge_h", "total_h", "epoch_h"), item)) for item in rows]}
     return "\n".join(lines), figures
 
@@ -280,14 +352,17 @@ def main(argv=None) -> int:
     parser.add_argument("--machines", type=int, default=4, help="n of the many-machine row")
     parser.add_argument("--out", default=None, help="work folder (default: a temporary one, deleted)")
     parser.add_argument("--json", default=None, help="write every figure here")
+    parser.add_argument("--gpu-check", default=None, metavar="JSON",
+                        help="benchmarks/gpu_check.sh's gpu_check.json: project the GPU machine from its measured figures")
     args = parser.parse_args(argv)
+    gpu_check = json.loads(Path(args.gpu_check).read_text()) if args.gpu_check else None
 
     out = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="project_isogd_"))
     out.mkdir(parents=True, exist_ok=True)
     try:
         real = real_clips(out, Path(args.data), args.real_videos) if args.real_videos > 0 else None
         simulated = simulate(out, args.videos, args.embed_videos)
-        table, figures = project(simulated, real, args.machines)
+        table, figures = project(simulated, real, args.machines, gpu_check)
     finally:
         if not args.out:
             shutil.rmtree(out, ignore_errors=True)
