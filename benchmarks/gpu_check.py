@@ -104,7 +104,7 @@ def embed_throughput(size: int, batch_size: int, batches: int, precision: str, s
     crops = np.random.default_rng(seed).integers(1, 256, (batches * batch_size, size, size, 3), dtype=np.uint8)
     with _Policy(precision):
         keras.utils.set_random_seed(seed)
-        detector = build_static_detector(input_size=size, weights=None)
+        detector = build_static_detector(size, weights=None)  # the crop size: first argument
         started = time.perf_counter()
         embed_frames(detector, crops[:batch_size], batch_size=batch_size)  # traces the graph
         first = time.perf_counter() - started

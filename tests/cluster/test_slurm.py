@@ -20,6 +20,7 @@ skipped otherwise.
 
 from __future__ import annotations
 
+import csv
 import os
 import re
 import subprocess
@@ -31,7 +32,6 @@ import numpy as np
 import pytest
 
 from stadnet_keras.data.hdf5 import partial_path, read_all
-from stadnet_keras.data.prepare import read_failures
 from tests.cluster.local_slurm import LocalSlurm, missing_programs
 from tests.conftest import PROJECT_ROOT, SHARED_DATA
 
@@ -269,7 +269,8 @@ def test_failing_shard_makes_the_merge_refuse_with_one_line(slurm, recipe_enviro
     array, merge = submit(slurm, environment, tmp_path, 2)
     table = states(slurm.wait([array, merge]))
     assert table == {f"{array}_0": ("COMPLETED", "0:0"), f"{array}_1": ("FAILED", "1:0"), merge: ("FAILED", "1:0")}
-    assert [row["reason"] for row in read_failures(out / "features.shard-2-of-2.failures.csv")] == ["video_unreadable"]
+    with open(out / "features.shard-2-of-2.failures.csv", newline="") as handle:
+        assert [row["reason"] for row in csv.DictReader(handle)] == ["video_unreadable"]
     assert (out / "features.shard-1-of-2.h5").is_file()  # a partial set that `stadnet merge` alone would take
     refusal = (tmp_path / f"stadnet-merge-{merge}.out").read_text().splitlines()
     print(f"merge log: {refusal}")
