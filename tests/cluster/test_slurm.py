@@ -201,27 +201,49 @@ def _rows_written(store: Path) -> int:
         return 0
 
 
+def _process_states(slurm: LocalSlurm, task: str) -> list[str]:
+    """The states (``/proc/<pid>/stat``: R, S, T ...) of the task's processes (``scontrol listpids``)."""
+    states = []
+    job_id = slurm.jobs(task)[0]["JobId"]  # listpids takes the task's own job id, not "<array>_<task>"
+    for line in slurm.run("scontrol", "listpids", job_id).stdout.splitlines()[1:]:
+        try:
+            states.append(Path(f"/proc/{line.split()[0]}/stat").read_text().rsplit(")", 1)[1].split()[0])
+        except (OSError, IndexError):
+            pass  # ended meanwhile
+    return states
+
+
+def _signal(slurm: LocalSlurm, task: str, name: str, timeout: float = 60) -> None:
+    """Sends SIGSTOP / SIGCONT to every process of the task and waits until they are all stopped / running."""
+    slurm.run("scancel", f"--signal={name}", "--full", task)
+    deadline = time.monotonic() + timeout
+    while (name == "STOP") != all(state == "T" for state in _process_states(slurm, task) or ["?"]):
+        assert time.monotonic() < deadline, f"{task}: SIG{name} not delivered in {timeout:.0f} s"
+        time.sleep(0.02)
+
+
 def _stop_after_first_video(slurm: LocalSlurm, task: str, store: Path, timeout: float = 300) -> int:
     """Stops ``task``'s processes (SIGSTOP) once its store holds a finished video; the rows then.
 
     The store appears with the first finished video; from then on it is read only while
-    the task is stopped, the task let run in 50 ms steps until a row is readable: a fast
-    shard (synthetic clips) cannot finish between the look and the cancel. (Plain signals,
-    not ``scontrol suspend``: Slurm cancels a suspended job with SIGKILL, while a stopped
-    one gets scancel's usual SIGCONT, SIGTERM, then SIGKILL after ``KillWait``.)
+    every process of the task is stopped (checked in ``/proc``), the task let run in 50 ms
+    steps until a row is readable: a fast shard (synthetic clips) cannot finish between the
+    look and the cancel. (Plain signals, not ``scontrol suspend``: Slurm cancels a
+    suspended job with SIGKILL, while a stopped one gets scancel's usual SIGCONT, SIGTERM,
+    then SIGKILL after ``KillWait``.)
     """
     deadline = time.monotonic() + timeout
     while not store.exists():
-        assert time.monotonic() < deadline and slurm.jobs(task)[0]["JobState"] in ("PENDING", "RUNNING"), slurm.logs()
+        assert time.monotonic() < deadline and slurm.jobs(task)[0]["JobState"] in ("PENDING", "CONFIGURING",
+                                                                                   "RUNNING"), slurm.logs()
         time.sleep(0.1)
     while True:
-        slurm.run("scancel", "--signal=STOP", "--full", task)
-        time.sleep(0.05)
+        _signal(slurm, task, "STOP")
         rows = _rows_written(store)
         if rows:
             return rows
         assert time.monotonic() < deadline, slurm.logs()
-        slurm.run("scancel", "--signal=CONT", "--full", task)
+        _signal(slurm, task, "CONT")
         time.sleep(0.05)
 
 
