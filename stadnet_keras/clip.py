@@ -2,7 +2,7 @@
 
 One function, :func:`video_features`, turns a video (file, array or frame iterator) and
 the raw keypoints of its person into everything StaDNet consumes, exactly as the paper's
-spatial attention module does (§5-6, DESIGN §4). ``stadnet prepare``
+spatial attention module does (§5-6, ``docs/architecture.md#data-flow``). ``stadnet prepare``
 (:mod:`stadnet_keras.data.prepare`), offline recognition
 (:mod:`stadnet_keras.inference.offline`) and the benchmarks call it; the live recogniser
 (:mod:`stadnet_keras.inference.live`) runs the same steps frame by frame with the

@@ -52,7 +52,9 @@ def _run_setting(default=None, factory=None):
 
 @dataclass
 class PreparationConfig:
-    """How `stadnet prepare` turns videos into a features file (DESIGN §4, §6.2).
+    """How `stadnet prepare` turns videos into a features file.
+
+    See ``docs/architecture.md#preparation`` (and ``#sequences`` for ``T`` and the padding).
 
     The `prepare` section of a config file (the first eight fields) and the run settings
     (the rest, not config-file keys), checked together when built (one-line errors naming

@@ -2,12 +2,12 @@
 
 Every piece of geometry is computed in the *reference frame*: a virtual frame of
 ``reference_height = 1080`` rows into which keypoints are scaled by ``1080 / H``
-(DESIGN §4). Crops are then cut from the **original** frame with the boxes scaled back by
+(``docs/architecture.md#reference-frame``). Crops are then cut from the **original** frame with the boxes scaled back by
 ``H / 1080``, one ``cv2.warpAffine`` per crop that writes the ``S x S`` output directly,
 so no frame is ever resized. The result equals cropping a frame resized to 1080 rows,
 up to interpolation.
 
-Definitions (DESIGN §4, "Hand crops"):
+Definitions (``docs/architecture.md#hand-crops``):
 
 - **Centre**, in this order of preference (:func:`hand_locations`, ``CENTRE_SOURCES``):
 

@@ -2,7 +2,7 @@
 
 The paper's future work (§10) asks for "a motion detector for gesture start and end".
 Here the motion energy of frame ``t`` is the mean speed of the present upper-body joints
-of the *scale-normalised* skeleton ``p̂`` (DESIGN §4), so it does not depend on where the
+of the *scale-normalised* skeleton ``p̂`` (``docs/architecture.md#scale-normalisation``), so it does not depend on where the
 person stands or how far from the camera:
 
     E_t = mean_i || p̂ⁱ_t − p̂ⁱ_{t−1} || · fps        (normalised pixels per second)

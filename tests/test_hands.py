@@ -1,4 +1,4 @@
-"""Focus on Hands: centres, box sides, orientation and oriented crops (DESIGN §4, paper §5.2)."""
+"""Focus on Hands: centres, box sides, orientation and oriented crops (docs/architecture.md#hand-crops, paper §5.2)."""
 
 from __future__ import annotations
 

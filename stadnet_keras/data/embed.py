@@ -1,4 +1,6 @@
-"""``stadnet embed``: features HDF5 → embeddings HDF5 with a static detector (DESIGN §7).
+"""``stadnet embed``: features HDF5 → embeddings HDF5 with a static detector.
+
+The embeddings file is described in ``docs/architecture.md#embeddings-file``.
 
 For every frame and hand of a features file, the static detector ``g_sta`` gives the
 hand embedding (what the StaDNet head is trained on) and the static gesture
@@ -248,7 +250,8 @@ def embed_features(
     detector.
 
     Args:
-        features_path: features HDF5 (``left``, ``right``, ``pose``, … see DESIGN §7).
+        features_path: features HDF5 (``left``, ``right``, ``pose``, … see
+            ``docs/architecture.md#features-file``).
         detector: a loaded static detector model (``stadnet embed`` loads the
             ``.keras`` file; this module stays below the models stage).
         out_path: embeddings HDF5 to write.

@@ -54,8 +54,9 @@ elbow flexion            0-150 deg              full extension to full flexion
 elbow bend plane         +/-90 deg              around the upper arm, from "forward-up"
 wrist deviation          0-35 deg               hand direction vs forearm
 torso yaw, pitch, roll   +/-50, -15..20, +/-10  deg, about the Neck
-neck depth ``Z``         1.0-4.5 m              DESIGN §4; the Kinect V2 depth sensor
-                                                works up to ~4.5 m
+neck depth ``Z``         1.0-4.5 m              the Kinect V2 depth sensor works up to
+                                                ~4.5 m (docs/architecture.md
+                                                #generated-depth-pairs)
 neck image position      u 30-70 % of width,    where a person framed by the camera is
                          v 25-60 % of height
 pixel noise              sigma 0.5-3.0 px       per pose, in the 1080-row frame

@@ -1,7 +1,7 @@
 """Prediction time per video, measured two ways, each labelled with its device.
 
 The paper reports "57.17 ms per video excluding pre-processing"; the authors' released
-code times one ``predict`` of the head on precomputed embeddings (DESIGN §9). We
+code times one ``predict`` of the head on precomputed embeddings (``docs/architecture.md#prediction-time``). We
 measure both:
 
 - :func:`time_head_per_video` — the paper's way: the head model on precomputed

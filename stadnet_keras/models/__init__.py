@@ -1,4 +1,4 @@
-"""Keras models of StaDNet (paper §7; DESIGN §5).
+"""Keras models of StaDNet (paper §7; ``docs/architecture.md#models``).
 
 - :func:`build_static_detector` — the static hand gesture detector ``g_sta``.
 - :class:`StaDNet` (:func:`build_stadnet`) — the full model (hand crops + pose → dynamic

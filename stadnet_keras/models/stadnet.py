@@ -1,4 +1,6 @@
-"""StaDNet: the full CNN-LSTM model and its embedding-input head (paper §7; DESIGN §5).
+"""StaDNet: the full CNN-LSTM model and its embedding-input head (paper §7).
+
+See ``docs/architecture.md#stadnet``.
 
 Both models share their layer names, so weights trained on the head (on precomputed
 embeddings, the paper's multi-stage training) load into the full model by name:
@@ -17,7 +19,7 @@ The head replaces the image branch by two inputs named ``left_embedding`` and
 ``right_embedding`` (what ``stadnet embed`` writes).
 
 **Absent hands.** A frame whose hand crop is all zero (the hand was not found; see
-DESIGN §4 "Hand crops") gets a zero embedding and zero static probabilities in the
+``docs/architecture.md#hand-crops``) gets a zero embedding and zero static probabilities in the
 full model (``left_presence`` gates ``left_embedding`` and ``static_left``).
 ``stadnet embed`` writes exactly that for such frames, so the head sees what the full
 model computes.
@@ -27,7 +29,7 @@ when its raw pose row and both hand inputs are all zero (images in the full mode
 embeddings in the head: the same frames, because absent hands have zero embeddings).
 The mask is passed explicitly to ``fusion_norm`` (batch statistics ignore padding) and
 to every recurrent block (masked steps are skipped, so the final state is the state
-after the last real frame). Sequences are padded symmetrically (DESIGN §4) and not
+after the last real frame). Sequences are padded symmetrically (``docs/architecture.md#sequences``) and not
 right-padded, so on a GPU the recurrent layers use the generic kernel, not cuDNN.
 """
 

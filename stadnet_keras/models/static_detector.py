@@ -1,4 +1,6 @@
-"""The static hand gesture detector ``g_sta`` (paper §7, Eq. 8; DESIGN §5).
+"""The static hand gesture detector ``g_sta`` (paper §7, Eq. 10).
+
+See ``docs/architecture.md#static-detector``.
 
 One hand crop in, two things out: a 1024-d embedding (the last fully connected layer,
 what StaDNet's recurrent part consumes) and the per-frame static gesture probabilities.

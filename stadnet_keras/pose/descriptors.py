@@ -11,7 +11,7 @@ arithmetic is done in float64.
 
     0 Neck  1 Nose  2 RShoulder  3 RElbow  4 RWrist  5 LShoulder  6 LElbow  7 LWrist
 
-**Pair quantities** (DESIGN.md §4), for an ordered joint list ``J``:
+**Pair quantities** (``docs/architecture.md#pair-quantities``), for an ordered joint list ``J``:
 
 - pair vectors ``v_ab = p_b - p_a`` for every ``a < b`` in the list order
   (:data:`BODY_PAIRS`: 28 for the 8 body joints, :data:`HAND_PAIRS`: 15 for 6), written
@@ -89,7 +89,7 @@ Frame indices outside ``0 .. T-1`` are clipped (edges replicated). A joint's vel
 or acceleration at frame ``k`` is 0 when it is missing in any frame the difference uses
 or at ``k`` itself; joints of a frame whose Neck is missing count as missing.
 
-Scale normalisation (DESIGN §4, §9): ``p^ = (p - p_Neck) * d_neck / d_ref`` with
+Scale normalisation (``docs/architecture.md#scale-normalisation``): ``p^ = (p - p_Neck) * d_neck / d_ref`` with
 ``d_ref = 1.5 m``: offsets are *multiplied* by the depth (the paper's Eq. 3 divides,
 which is not scale-invariant; the authors' code multiplies).
 

@@ -47,12 +47,12 @@ so the output has exactly ``T`` frames. :class:`SkeletonFilter` does the same: i
 ``h`` more times. Replicas go through the rules like any frame (e.g. a keypoint missing
 in the last frame keeps being replaced during the flush while the counter allows).
 
-**Resolution of the paper's ambiguities** (DESIGN.md §4 wins over the paper's
-equations where they disagree):
+**Resolution of the paper's ambiguities** (``docs/architecture.md#skeleton-filter`` states
+the reading used where the paper's equations and text disagree):
 
 - *Counter limit.* Eq. 1 writes ``r^i <= r̄`` and Eq. 2 ``r^i > r̄``, which would allow
   ``r̄ + 1`` consecutive copies; the text says "only r̄ consecutive replacements are
-  allowed" and DESIGN says "fewer than r̄ consecutive replacements so far". We copy while
+  allowed", and the released code allows ``r̄``. We copy while
   ``r^i < r̄`` (at most ``r̄`` consecutive copies) and mark the window missing when the
   keypoint is missing again with ``r^i >= r̄``.
 - *Order of the two equations.* The wipe (Eq. 2, first case) is checked before the copy;

@@ -1,6 +1,6 @@
 """Train the StaDNet head on an embeddings file: pre-training, transfer, four phases.
 
-`train(config, run_dir)` runs the paper's schedule (§8-§9, DESIGN §6) on precomputed
+`train(config, run_dir)` runs the paper's schedule (§8-§9, ``docs/architecture.md#training``) on precomputed
 hand embeddings (`stadnet embed`):
 
 1. `pretrain` (optional): the head with `top_k` outputs (47) on the training samples of

@@ -13,7 +13,7 @@ import pytest
 from stadnet_keras.cli import COMMANDS, command_parser, main
 
 PACKAGE = Path(__file__).resolve().parents[2] / "stadnet_keras"
-#: DESIGN §8's sub-commands, plus the make targets' drivers
+#: The sub-commands of docs/architecture.md#commands, plus the make targets' drivers
 EXPECTED = ("extract-pose", "synth", "prepare", "merge", "train-depth", "train-static", "embed", "train", "evaluate",
             "predict", "stream", "bench", "demo", "paper", "export")
 #: the commands that read the pipeline config

@@ -1,4 +1,4 @@
-"""``stadnet embed``: features HDF5 -> embeddings HDF5 (DESIGN §7), resumable."""
+"""``stadnet embed``: features HDF5 -> embeddings HDF5 (docs/architecture.md#embeddings-file), resumable."""
 
 import json
 

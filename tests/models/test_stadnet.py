@@ -1,4 +1,4 @@
-"""StaDNet full model and head (DESIGN §5): names, shapes, masks, weight transfer, saving."""
+"""StaDNet full model and head (docs/architecture.md#stadnet): names, shapes, masks, weight transfer, saving."""
 
 import inspect
 import json

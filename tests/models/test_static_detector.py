@@ -1,4 +1,4 @@
-"""The static hand gesture detector g_sta (DESIGN §5)."""
+"""The static hand gesture detector g_sta (docs/architecture.md#static-detector)."""
 
 import keras
 import numpy as np

@@ -1,4 +1,4 @@
-"""Tests of the augmented pose vectors x_n (97), x_r / x_l (54) and x_dyn (129) (DESIGN.md §4).
+"""Tests of the augmented pose vectors x_n (97), x_r / x_l (54) and x_dyn (129) (docs/architecture.md#body-pose-vector).
 
 Hand-worked skeletons use image coordinates (y down), joints in UPPER_BODY order
 (Neck, Nose, RShoulder, RElbow, RWrist, LShoulder, LElbow, LWrist).

@@ -1,4 +1,4 @@
-"""Tests of the skeleton filter (§5.1.1, Eqs. 1-2; DESIGN.md §4).
+"""Tests of the skeleton filter (§5.1.1, Eqs. 1-2; docs/architecture.md#skeleton-filter).
 
 The hand-worked tests use one keypoint whose raw frames are numbered; a window is written
 down as the raw frame each slot holds (``None`` = missing), worked out by hand from the
