@@ -1,4 +1,4 @@
-"""Fused vs pose-only vs hands-only on a finished demo run (issue: "demonstrate that it learns").
+"""Fused vs pose-only vs hands-only on a finished demo run (does the model learn from both inputs?).
 
     python benchmarks/ablation.py --demo demo_output [--seeds 7]
 

@@ -6,7 +6,7 @@ runs it, start-up included:
 
 - *batch*: ``stadnet predict FOLDER --run RUN --out batch.jsonl --video-batch 8``, once;
 - *separate*: ``stadnet predict VIDEO --run RUN --output one.json`` for the first
-  ``--separate`` videos (40 = the issue's figure; fewer extrapolates per video, and the
+  ``--separate`` videos (40 by default; fewer extrapolates per video, and the
   report says so); their results are compared with the batch's lines of the same videos
   (top-1 label, largest probability difference);
 - *kill and resume*: the batch again into a new file, killed (SIGKILL) once ``--kill-after``

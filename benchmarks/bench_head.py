@@ -1,4 +1,4 @@
-"""Benchmark: the StaDNet head at batch 1 against its weight-traffic bound, and the streaming step (issue 15).
+"""Benchmark: the StaDNet head at batch 1 against its weight-traffic bound, and the streaming step.
 
 In one run, at the paper's head size (3 × LSTM 1024, fusion 1024, pose 256, dynamic 512,
 249 classes, ``T = 40``, random weights):

@@ -1,8 +1,8 @@
 """MediaPipe Holistic extraction time per frame on the real IsoGD sample clips: person-locked vs full frame.
 
 Each clip is decoded first (decoding is not timed), then every frame goes through
-``MediaPipeHolisticBackend.process_frame`` (video mode, tracking state reset per clip)
-twice, in the same run and interleaved clip by clip so both see the same machine load:
+``PersonLock.process_frame`` on the MediaPipe Holistic backend (video mode, tracking state
+reset per clip) twice, in the same run and interleaved clip by clip so both see the same machine load:
 
 - ``locked``: the default backend (``person="center"``): the person is chosen on the first
   frame (a few static Pose calls) and Holistic runs on a region around them (on these

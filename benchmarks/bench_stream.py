@@ -1,4 +1,4 @@
-"""Benchmark of the live stream end to end, MediaPipe in the loop: pipelined vs one thread (issue 15).
+"""Benchmark of the live stream end to end, MediaPipe in the loop: pipelined vs one thread.
 
 Real frames, decoded into memory first (a camera hands over decoded frames too), are fed
 through :class:`stadnet_keras.inference.pipelined.PipelinedStream` with the MediaPipe

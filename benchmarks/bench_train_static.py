@@ -1,4 +1,4 @@
-"""Benchmark: where the static detector's short training spends its time, and what each fix saves (issue 14).
+"""Benchmark: where the static detector's short training spends its time, and what each fix saves.
 
 The demo trains Inception V3 at 75 px from scratch for 68 steps of 32 crops, so the
 first step (tracing, graph optimisation, kernel set-up) weighs as much as the steps. In

@@ -1,4 +1,4 @@
-"""All of IsoGD on paper and in simulation (issue 15): measured per-video costs -> wall time and disk for 47,933 videos.
+"""All of IsoGD on paper and in simulation: measured per-video costs -> wall time and disk for 47,933 videos.
 
     .venv/bin/python benchmarks/project_isogd.py [--videos 100] [--embed-videos 12] [--real-videos 6] [--json out.json]
 
@@ -42,7 +42,7 @@ os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
 
 #: Videos of ChaLearn IsoGD (train 35,878 + valid 5,784 + test 6,271).
 ISOGD_VIDEOS = 47_933
-#: issue 17, idle 2-core machine (results.md "prepare: workers, assembly and disk"): two
+#: Measured on an idle 2-core machine (results.md "prepare: workers, assembly and disk"): two
 #: workers kept 1.95-1.97 cores busy, 1.56x (median) one worker; one worker used 1.15-1.30 cores.
 CORES_TWO_WORKERS = 1.96
 CORES_PER_WORKER = 1.15

@@ -99,7 +99,7 @@ class Benchmark:
         return max(300.0, self.timeout_s / 5) if quick else self.timeout_s
 
 
-#: The suite, in the order of the issue. Keyword arguments a module's ``run`` does not
+#: The suite, in the order of results.md. Keyword arguments a module's ``run`` does not
 #: take are dropped (and listed in results.json), so a renamed argument never fails a run.
 BENCHMARKS = (
     Benchmark(
@@ -130,8 +130,8 @@ BENCHMARKS = (
     ),
     Benchmark(
         "mediapipe", "bench_mediapipe.py", "MediaPipe Holistic pose extraction per frame",
-        "`MediaPipeHolisticBackend.process_frame` (body + hands, video mode) on real IsoGD sample clips "
-        "(320 x 240, `../shared/data/isogd_sample`), decoding not timed; the median is over all frames but "
+        "`PersonLock.process_frame` on the MediaPipe Holistic backend (body + hands, video mode) on real "
+        "IsoGD sample clips (320 x 240, `../shared/data/isogd_sample`), decoding not timed; the median is over all frames but "
         "each clip's first (detector warm-up and person choice), which is reported apart. Unprefixed figures: "
         "the default person-locked backend; `full frame`: `person=None`, in the same run; `scene`: two clips "
         "side by side (640 x 240), locked on the left person.",

@@ -4,7 +4,7 @@ The first three clips of ``../shared/data/isogd_sample/train/001`` (162 detected
 MediaPipe Holistic pose (the default, person-locked backend), compared with
 ``hand_boxes/train/001/Label_M_x.txt`` by ``benchmarks/check_hand_boxes.py`` (each
 detected box matched to the nearer of our two hands). Figures on these clips (MediaPipe
-0.10.21, CPU) before issue 12 (hand keypoints held in place by the filter, forearm
+0.10.21, CPU) before the change to held hand keypoints (hand keypoints held in place by the filter, forearm
 fallback) and after (held keypoints move with the wrist, the pose model's hand points
 before the forearm), and the floors asserted:
 

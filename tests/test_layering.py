@@ -3,9 +3,9 @@
 Every ``import`` and ``from ... import`` in ``stadnet_keras/`` is parsed (function-level
 imports included, relative imports resolved).  Stages, lowest first:
 
-    io, locks, video, config, metrics, figures, exports, parameters  ->  pose  ->  depth, hands, spotting, render
-    ->  clip  ->  data  ->  models  ->  training  ->  evaluation, inference
-    ->  commands, cli, pipeline
+    io, locks, video, config, metrics, figures, exports, batching, failures, meters, parameters,
+    progress, registry, workers  ->  pose  ->  depth, hands, spotting, render  ->  clip  ->  data
+    ->  models  ->  training  ->  evaluation, inference  ->  commands, cli, pipeline
 
 A module may import its own stage, a lower stage, or the package root (its
 ``__version__``); importing a higher stage fails this test.  ``pose/`` and ``hands.py``

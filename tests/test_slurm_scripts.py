@@ -1,4 +1,4 @@
-"""tools/slurm (issue 15): the sbatch scripts' `stadnet` command lines parse with the real parser, shards 1-based."""
+"""tools/slurm: the sbatch scripts' `stadnet` command lines parse with the real parser, shards 1-based."""
 
 import os
 import shutil

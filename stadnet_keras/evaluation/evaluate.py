@@ -257,7 +257,7 @@ def evaluate_run(
             :func:`~stadnet_keras.evaluation.timing.time_head_per_video`): ``predict``
             is the authors' way, ``predict_on_batch`` the model without Keras 3's
             per-call ``predict`` overhead, ``fast`` the head's hoisted maths
-            (:class:`~stadnet_keras.models.fast_head.FastHead`, issue 15).
+            (:class:`~stadnet_keras.models.fast_head.FastHead`).
         end_to_end: optional callable ``video -> prediction`` timed on
             ``end_to_end_videos`` (the whole pipeline, e.g. from ``inference``).
         end_to_end_videos: videos given to ``end_to_end``.

@@ -8,7 +8,7 @@ measure both:
   embeddings + pose of one video (batch 1), median over repeats after warm-up; called
   as Keras does (``predict``, ``predict_on_batch``, ``call``) or through
   :class:`~stadnet_keras.models.fast_head.FastHead` (``fast``: the hoisted recurrent
-  maths near the weight-traffic bound, issue 15);
+  maths near the weight-traffic bound);
 - :func:`time_end_to_end` — a caller-supplied callable doing everything for one video
   (pose, depth, crops, CNN, head), so :mod:`stadnet_keras.inference` can plug in.
 

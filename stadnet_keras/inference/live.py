@@ -16,7 +16,7 @@ The per-frame path, for each frame that comes in (:meth:`StreamRecognizer.push`)
 4. the motion energy of the scale-normalised skeleton between this frame and the
    previous one (:func:`stadnet_keras.spotting.motion_energy`) feeds the
    :class:`~stadnet_keras.spotting.MotionSpotter`;
-5. **incremental recurrent state** (issue 15): from the frame a candidate segment starts,
+5. **incremental recurrent state**: from the frame a candidate segment starts,
    each frame advances the head's recurrent layers by one step
    (:meth:`stadnet_keras.models.fast_head.FastHead.step`, the head's own weights); when
    the spotter closes the segment, its class comes from the state at its end
@@ -181,7 +181,7 @@ class StreamRecognizer:
     after frame ``e - 2`` and steps frames ``e - 1``, ``e`` with rows computed over
     ``s … e`` (edges replicated at ``e``). The class is ``classify`` of that state.
 
-    *What is classified* (the decision of issue 15): the segment's own frames, not
+    *What is classified*: the segment's own frames, not
     padded: frames ``s … min(e, s + T - 1)`` (a segment longer than ``T`` is classified
     on its first ``T`` frames; the steps stop there). The offline path
     (:meth:`segment_inputs`, the fallback) pads / trims symmetrically to ``T``, whose

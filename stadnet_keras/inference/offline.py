@@ -185,8 +185,8 @@ class Recognizer:
         """Run the full model on one clip's unpadded arrays.
 
         At batch 1 the model runs as :class:`~stadnet_keras.models.fast_head.FastStaDNet`
-        (the detector on the present crops, then the head's hoisted recurrent maths, issue
-        15), equal to the Keras model within float tolerance; a model it does not support
+        (the detector on the present crops, then the head's hoisted recurrent maths),
+        equal to the Keras model within float tolerance; a model it does not support
         falls back to ``model.predict_on_batch`` (logged at debug level).
 
         Args:

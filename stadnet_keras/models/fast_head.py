@@ -1,4 +1,4 @@
-"""A StaDNet head near its memory bound at batch 1, and its per-frame recurrent step (issue 15).
+"""A StaDNet head near its memory bound at batch 1, and its per-frame recurrent step.
 
 :class:`FastHead` reads the weights of a built :class:`~stadnet_keras.models.stadnet.StaDNetHead`
 (or any functional head with the same layer names and kinds) and runs the same maths
@@ -27,7 +27,7 @@ paper's size). ``"tensorflow"``: one ``tf.function`` with a fixed input signatur
 ``reduce_retracing``, each layer's recurrence a ``tf.while_loop`` (a small graph: tracing
 or XLA ``jit_compile`` take 2-3 s on a loaded 2-core CPU, where unrolling the 120 steps
 took 4-7 s and 12-24 s), the weights held as ``tf.constant``. On that machine the two
-were within each other's noise per call (``benchmarks/results.md``, issue 15), so
+were within each other's noise per call (``benchmarks/results.md``, "head at batch 1"), so
 ``"auto"`` picks ``"tensorflow"`` only when TensorFlow sees a GPU, else ``"numpy"``.
 
 **Per-frame API** (the stream): :meth:`FastHead.initial_state`,

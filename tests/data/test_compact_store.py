@@ -1,4 +1,4 @@
-"""Hand crops stored as JPEG / PNG inside the features HDF5 (issue 15): exact, bounded, bit-stable, streaming, small."""
+"""Hand crops stored as JPEG / PNG inside the features HDF5: exact, bounded, bit-stable, streaming, small."""
 
 import tracemalloc
 

@@ -1,4 +1,4 @@
-"""``stadnet prepare --embed DETECTOR`` (issue 15): embeddings written as the crops are made, no crop on disk."""
+"""``stadnet prepare --embed DETECTOR``: embeddings written as the crops are made, no crop on disk."""
 
 import h5py
 import keras

@@ -1,4 +1,4 @@
-"""The fault-injection suite (issue 16): every test under ``tests/faults/`` is marked ``faults``.
+"""The fault-injection suite: every test under ``tests/faults/`` is marked ``faults``.
 
 Run it alone with ``.venv/bin/python -m pytest -m faults`` (or ``pytest tests/faults``);
 ``make test`` runs it with the rest of the suite.

@@ -1,4 +1,4 @@
-"""Issue 16: crash-consistent checkpoints, and the temporary files a killed run leaves.
+"""Crash-consistent checkpoints, and the temporary files a killed run leaves.
 
 A kill is a ``KeyboardInterrupt`` raised from a named point of the save sequence
 (``run_directory._reached``): after the model file, after the best link, after the random

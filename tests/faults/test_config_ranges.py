@@ -1,4 +1,4 @@
-"""Issue 16: every numeric config field is range-checked when the config is loaded.
+"""Every numeric config field is range-checked when the config is loaded.
 
 One table (``config.FIELD_RANGES``) declares the range of every numeric field; a field
 added without one fails :func:`test_every_numeric_field_has_a_declared_range`. Each bad

@@ -1,4 +1,4 @@
-"""Two runs, one output (issue 16): a second prepare / embed / merge on a locked output stops, touching nothing."""
+"""Two runs, one output: a second prepare / embed / merge on a locked output stops, touching nothing."""
 
 import socket
 

@@ -1,4 +1,4 @@
-"""Silently wrong (issue 16): replaced videos, another detector, duplicate samples, person-less videos."""
+"""Silently wrong: replaced videos, another detector, duplicate samples, person-less videos."""
 
 import json
 import os

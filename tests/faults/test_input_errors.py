@@ -1,4 +1,4 @@
-"""Issue 16, one-line errors: bad input files given to the commands end in one line naming the file,
+"""One-line errors: bad input files given to the commands end in one line naming the file,
 what was expected and what was received (``stadnet CMD: error: FILE: ... Received: ...``) and exit
 status 2, never a Python traceback nor a message without the file.
 

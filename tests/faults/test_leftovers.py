@@ -1,4 +1,4 @@
-"""Temporary files left by a kill (issue 16): the next run on the same output removes its own, only those."""
+"""Temporary files left by a kill: the next run on the same output removes its own, only those."""
 
 from stadnet_keras.cli import main
 from tests.faults.data_helpers import prepare_config, tiny_set

@@ -1,4 +1,4 @@
-"""Issue 16: a corrupt `.keras`, or a valid one of the wrong model, is one line naming the file.
+"""A corrupt `.keras`, or a valid one of the wrong model, is one line naming the file.
 
 Through the CLI (exit 2, one line on stderr): ``evaluate`` and ``predict`` on a run whose
 head is random bytes, a truncated archive or the detector (files swapped), whose detector

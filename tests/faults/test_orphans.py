@@ -1,4 +1,4 @@
-"""Orphaned workers (issue 16): killing only the parent of ``prepare --workers 2`` ends its workers."""
+"""Orphaned workers: killing only the parent of ``prepare --workers 2`` ends its workers."""
 
 import os
 import subprocess

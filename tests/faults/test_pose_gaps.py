@@ -1,4 +1,4 @@
-"""Issue 16, the padded-gap cap: gaps in an OpenPose folder's frame numbering become empty frames, but
+"""The padded-gap cap: gaps in an OpenPose folder's frame numbering become empty frames, but
 only up to ``max(100, 10 x the number of files)`` missing frames per gap. One stray file numbered
 2,000,000 in a 12-frame folder used to cost ~19 s and ~5 GB (2,000,000 padded frames); it is now
 refused at once with one line naming the stray file, the gap and the cap."""

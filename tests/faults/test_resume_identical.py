@@ -1,4 +1,4 @@
-"""Issue 16: a run killed in phase 2 and resumed ends bit-identical to one never killed (dropout on).
+"""A run killed in phase 2 and resumed ends bit-identical to one never killed (dropout on).
 
 The checkpoint carries the random state (Python, NumPy, Keras' global seed generator and
 every dropout ``SeedGenerator``, which a ``.keras`` file does not hold) besides the

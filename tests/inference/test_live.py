@@ -8,7 +8,7 @@ layers, depth MLPs with zero kernels: 1.4 m everywhere) is built once for the mo
 - the static detector sees one batch of two crops per frame, nothing more;
 - the spotter finds the true gestures (precision / recall floor, see
   ``SPOTTING_FLOOR``); spotting does not depend on the (untrained) classifier;
-- each gesture is classified from the carried recurrent state (issue 15), never by the
+- each gesture is classified from the carried recurrent state, never by the
   Keras head, and equals the head run on the segment's frames.
 
 The incremental-state equality for LSTM and GRU, with and without mask, runs on short
@@ -204,7 +204,7 @@ def test_static_detector_runs_once_per_frame_on_two_crops(streamed):
 
 
 def test_stream_classification_equals_the_head_on_the_segments_frames(tiny_run, streamed):
-    """Issue 15: the carried state's answer == the (variable-length) Keras head on the segment's own frames."""
+    """The carried state's answer == the (variable-length) Keras head on the segment's own frames."""
     variable = _variable_length(tiny_run["head"])
     for closed, event in zip(streamed["recognizer"].closed_inputs, streamed["events"]):
         segment = closed["segment"]
@@ -375,7 +375,7 @@ def short_stream():
 
 @pytest.mark.parametrize("cell, use_mask", [("lstm", False), ("lstm", True), ("gru", False), ("gru", True)])
 def test_incremental_state_equals_the_head_on_each_segment(short_stream, cell, use_mask):
-    """Issue 15, LSTM and GRU, with and without mask: per-frame steps + classify at the close == the head on the
+    """LSTM and GRU, with and without mask: per-frame steps + classify at the close == the head on the
     segment's frames; segments longer than T are classified on their first T frames; with a mask, a segment of at
     most T frames also gives what the padded offline input gives."""
     from stadnet_keras.models.stadnet import build_stadnet_head

@@ -1,4 +1,4 @@
-"""FastHead (issue 15): the head's maths outside Keras equals ``predict_on_batch``; steps equal the sequence.
+"""FastHead: the head's maths outside Keras equals ``predict_on_batch``; steps equal the sequence.
 
 Tiny heads (2 recurrent layers of 6 and 5 units, 7 frames) with non-trivial pose
 statistics and BatchNormalization statistics, so the folds (z-score into ``pose_fc``,

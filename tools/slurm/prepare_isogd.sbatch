@@ -1,5 +1,5 @@
 #!/bin/bash
-# All of ChaLearn IsoGD prepared on n machines: one Slurm array task per shard (issue 15).
+# All of ChaLearn IsoGD prepared on n machines: one Slurm array task per shard.
 #
 #   sbatch --array=0-7 tools/slurm/prepare_isogd.sbatch            # n = 8 shards
 #   (or tools/slurm/submit_isogd.sh 8, which also queues the merge after the array)
