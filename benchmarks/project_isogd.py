@@ -91,11 +91,10 @@ def _prepare(synth, records, out: Path, encoding: str, size: int, **options):
 
 def _decode_cost(path: Path, name: str = "left", crops: int = 400) -> float:
     """Milliseconds to read one crop (decode included), over the first ``crops`` present crops."""
-    import h5py
-
     from stadnet_keras.data.crops_codec import crop_dataset
+    from stadnet_keras.data.hdf5 import open_hdf5
 
-    with h5py.File(path, "r") as handle:
+    with open_hdf5(path) as handle:
         view = crop_dataset(handle, name)
         count, steps = view.shape[:2]
         rows = min(count, max(1, crops // steps))

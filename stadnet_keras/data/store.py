@@ -58,7 +58,7 @@ import numpy as np
 from stadnet_keras.data.chunks import copy_rows
 from stadnet_keras.data.crops_codec import dataset_shape
 from stadnet_keras.data.hdf5 import (
-    FORMAT_VERSION, PoseStatistics, SampleFileWriter, decode_attributes, encode_attribute, partial_path,
+    FORMAT_VERSION, PoseStatistics, SampleFileWriter, decode_attributes, encode_attribute, open_hdf5, partial_path,
 )
 from stadnet_keras.data.sequences import valid_mask
 from stadnet_keras.io import publish
@@ -90,12 +90,6 @@ def rows_digest(records: Sequence) -> str:
     """A digest of the run's rows: videos, labels and splits, in order."""
     rows = [[str(record.video), int(record.label), str(record.split)] for record in records]
     return hashlib.sha256(json.dumps(rows).encode("utf-8")).hexdigest()
-
-
-def _h5py():
-    import h5py
-
-    return h5py
 
 
 def _normalised(attrs: dict) -> dict:
@@ -157,7 +151,7 @@ def part_is_complete(path, video: str, fingerprint=None, changed: list | None = 
         changed: a list that gets ``video`` when the part was made from another version of it.
     """
     try:
-        with _h5py().File(path, "r") as handle:
+        with open_hdf5(path) as handle:
             attrs = decode_attributes(handle.attrs)
             if not (attrs.get("kind") == "part" and attrs.get("video") == video and int(handle["length"][0]) > 0):
                 return False
@@ -190,7 +184,7 @@ def earlier_rows(path, prepare_settings: dict, schema: dict, fingerprints: dict 
     if not path.is_file():
         return {}
     try:
-        with _h5py().File(path, "r") as handle:
+        with open_hdf5(path) as handle:
             attrs = decode_attributes(handle.attrs)
             if attrs.get("kind") not in PREPARED_KINDS or attrs.get("format_version") != FORMAT_VERSION:
                 return {}
@@ -212,7 +206,7 @@ def earlier_rows(path, prepare_settings: dict, schema: dict, fingerprints: dict 
 def earlier_settings(path) -> dict | None:
     """The ``prepare`` settings recorded in a features file (``None``: none readable)."""
     try:
-        with _h5py().File(path, "r") as handle:
+        with open_hdf5(path) as handle:
             attrs = decode_attributes(handle.attrs)
     except Exception:
         return None
@@ -230,7 +224,7 @@ def up_to_date(out, records: Sequence, attrs: dict) -> bool:
         return False
     wanted = _normalised(attrs)
     try:
-        with _h5py().File(out, "r") as handle:
+        with open_hdf5(out) as handle:
             stored = decode_attributes(handle.attrs)
             if any(stored.get(key) != wanted.get(key) for key in OUTPUT_IDENTITY):
                 return False
@@ -342,7 +336,7 @@ class FeatureStore:
 
     def add_part(self, row: int, part) -> None:
         """Copy a part file into row ``row`` and flush (the caller deletes the part)."""
-        with _h5py().File(part, "r") as source:
+        with open_hdf5(part) as source:
             self._copy_from(source, [0], [int(row)])
 
     def forget_changed(self, fingerprints: dict) -> list[str]:
@@ -386,7 +380,7 @@ class FeatureStore:
         if not pairs:
             return 0
         self.open()
-        with _h5py().File(source_path, "r") as source:
+        with open_hdf5(source_path) as source:
             for start in range(0, len(pairs), 256):  # flushed every 256 rows
                 block = pairs[start : start + 256]
                 self._copy_from(source, [pair[0] for pair in block], [pair[1] for pair in block])

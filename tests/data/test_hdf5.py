@@ -1,5 +1,6 @@
 """The one opener of HDF5 files (``open_hdf5``) and the import path of the file format."""
 
+import ast
 import subprocess
 import sys
 from pathlib import Path
@@ -14,10 +15,34 @@ from stadnet_keras.data.hdf5 import open_hdf5
 PACKAGE = Path(hdf5.__file__).resolve().parents[1]
 
 
+def _file_calls(path: Path) -> list[int]:
+    """Lines of ``path`` that call a ``File`` (``h5py.File(``, ``_h5py().File(``, ``module.File(``,
+    ``File(`` imported from h5py), however the h5py module object was reached."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    imported = {alias.asname or alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                and (node.module or "").startswith("h5py") for alias in node.names if alias.name == "File"}
+    return [node.lineno for node in ast.walk(tree) if isinstance(node, ast.Call) and (
+        (isinstance(node.func, ast.Attribute) and node.func.attr == "File")
+        or (isinstance(node.func, ast.Name) and node.func.id in imported))]
+
+
 def test_only_data_hdf5_opens_hdf5_files():
-    callers = sorted(str(path.relative_to(PACKAGE)) for path in PACKAGE.rglob("*.py") if "h5py.File(" in path.read_text())
-    assert callers == ["data/hdf5.py"]
-    assert hdf5.__file__.endswith("hdf5.py") and Path(hdf5.__file__).read_text().count("h5py.File(") == 1
+    sources = [*PACKAGE.rglob("*.py"), *(PACKAGE.parent / "benchmarks").rglob("*.py"), *(PACKAGE.parent / "tools").rglob("*.py")]
+    callers = sorted(str(path.relative_to(PACKAGE.parent)) for path in sources if _file_calls(path))
+    assert callers == ["stadnet_keras/data/hdf5.py"]
+    assert len(_file_calls(Path(hdf5.__file__))) == 1
+
+
+def test_the_source_scan_sees_a_file_call_through_a_helper(tmp_path):
+    spellings = {"direct.py": "import h5py\nh5py.File('a.h5', 'r')\n",
+                 "helper.py": "def _h5py():\n    import h5py\n    return h5py\n\nwith _h5py().File('a.h5') as f:\n    pass\n",
+                 "alias.py": "import h5py as hp\nhp.File('a.h5')\n",
+                 "imported.py": "from h5py import File as Opener\nOpener('a.h5')\n",
+                 "clean.py": "from stadnet_keras.data.hdf5 import open_hdf5\nopen_hdf5('a.h5')\n"}
+    for name, text in spellings.items():
+        (tmp_path / name).write_text(text)
+    assert {name: bool(_file_calls(tmp_path / name)) for name in spellings} == {
+        "direct.py": True, "helper.py": True, "alias.py": True, "imported.py": True, "clean.py": False}
 
 
 def test_every_name_of_the_format_is_importable_from_data_hdf5():
