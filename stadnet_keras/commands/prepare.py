@@ -21,6 +21,7 @@ from pathlib import Path
 from stadnet_keras.commands.options import (
     add_config_options, add_person_option, add_wait_option, check_output_file, given_or, load_command_config,
 )
+from stadnet_keras.parameters import CROP_SIZE, MIN_CROP_SIZE, SEQUENCE_LENGTH
 
 
 def _workers(value: str):
@@ -74,9 +75,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--only-splits", help="prepare only these splits (comma-separated)")
     parser.add_argument("--classes", help="known classes in label order: 'a,b,c' or @file (IsoGD: labels 1..249); others fail with unknown_label")
     parser.add_argument("--top-classes", type=int, help="keep only the K classes with most training videos (e.g. 47)")
-    parser.add_argument("--size", type=int, default=None, help="hand crop side S in pixels, >= 75 (default: prepare.crop_size, 224)")
+    parser.add_argument("--size", type=int, default=None, help=f"hand crop side S in pixels, >= {MIN_CROP_SIZE} (default: prepare.crop_size, {CROP_SIZE})")
     parser.add_argument("--layout", default=None, choices=("paper", "released"), help="97-d pose vector layout (default: prepare.layout, paper)")
-    parser.add_argument("--sequence-length", type=int, default=None, help="frames per sequence T (default: prepare.sequence_length, 40)")
+    parser.add_argument("--sequence-length", type=int, default=None, help=f"frames per sequence T (default: prepare.sequence_length, {SEQUENCE_LENGTH})")
     parser.add_argument("--min-frames", type=int, default=None, help="shorter videos fail (default: prepare.min_frames, 5)")
     parser.add_argument("--depth-weights", help="depth estimator folder (default: depth.weights, the shipped weights/depth)")
     parser.add_argument("--workers", type=_workers, default=None, help="worker processes, or 'auto' (from the cores and free memory; default: prepare.workers, 1)")

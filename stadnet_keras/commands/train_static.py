@@ -36,7 +36,7 @@ from stadnet_keras.commands.options import (
     given_or,
     load_command_config,
 )
-from stadnet_keras.parameters import check_crop_size
+from stadnet_keras.parameters import MIN_CROP_SIZE, check_crop_size
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -45,7 +45,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="folder with one sub-folder of images per class, or a features HDF5 with static labels")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--input-size", type=int, default=None,
-                        help="crop side in pixels, >= 75 (default: static_detector.input_size, else the features "
+                        help=f"crop side in pixels, >= {MIN_CROP_SIZE} (default: static_detector.input_size, else the features "
                              "file's crop size, else prepare.crop_size)")
     parser.add_argument("--weights", default=None, metavar="none|imagenet|PATH",
                         help="initial weights: none (from scratch), imagenet (downloaded by Keras once) or a weights "

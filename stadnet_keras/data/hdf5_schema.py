@@ -18,11 +18,10 @@ import numpy as np
 
 from stadnet_keras.data.crops_codec import DEFAULT_JPEG_QUALITY, crop_dtype
 from stadnet_keras.data.records import STATIC_CLASS_NAMES
+from stadnet_keras.parameters import EMBEDDING_DIM, POSE_DIM  # also importable from here
 
 #: 2: provenance attributes (``dataset``, ``synthetic``, ``split_scheme``, ``crop_size``, ...).
 FORMAT_VERSION = 2
-POSE_DIM = 129
-EMBEDDING_DIM = 1024
 #: Values of the ``dataset`` attribute (the paper tables of ``stadnet evaluate``).
 DATASETS = ("chalearn", "praxis", "custom")
 #: Provenance attributes of every file (embeddings files add :data:`EMBEDDINGS_PROVENANCE`).

@@ -24,8 +24,9 @@ from stadnet_keras.data.hdf5_schema import (
     EMBEDDING_DIM, PoseStatistics, base_attributes, embeddings_layout, encode_attribute, features_schema,
 )
 from stadnet_keras.data.records import STATIC_CLASS_NAMES
-from stadnet_keras.data.sequences import SEQUENCE_LENGTH, valid_mask
+from stadnet_keras.data.sequences import valid_mask
 from stadnet_keras.io import partial_path, publish, temporary_beside
+from stadnet_keras.parameters import SEQUENCE_LENGTH
 
 #: Per-frame arrays get one chunk per sample; those of at least this many bytes are also compressed.
 _BIG = 4096

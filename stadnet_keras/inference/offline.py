@@ -23,9 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stadnet_keras.data.sequences import SEQUENCE_LENGTH, pad_or_trim, sequence_window
+from stadnet_keras.data.sequences import pad_or_trim, sequence_window
 from stadnet_keras.clip import video_features
 from stadnet_keras.inference.results import static_entry, top_k_entries
+from stadnet_keras.parameters import SEQUENCE_LENGTH
 from stadnet_keras.pose.keypoints import PoseSequence
 from stadnet_keras.pose.person import DEFAULT_PERSON, check_person
 

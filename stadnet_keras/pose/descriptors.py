@@ -103,6 +103,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from stadnet_keras.parameters import POSE_DIM
 from stadnet_keras.pose.keypoints import (
     ANATOMICAL_EDGES,
     NUM_BODY_JOINTS,
@@ -139,7 +140,7 @@ __all__ = [
 
 BODY_VECTOR_DIM = 97
 HAND_VECTOR_DIM = 54
-DYNAMIC_DIM = 129
+DYNAMIC_DIM = POSE_DIM  # the width of x_dyn, checked against DYNAMIC_COLUMNS below
 LAYOUTS = ("paper", "released")
 SIDES = ("right", "left")
 
