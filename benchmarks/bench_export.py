@@ -177,7 +177,7 @@ def run(quick=False, repeats=None, run_dir=None, embeddings=None, split="test", 
         if "head" in parts:
             models["head"] = build_stadnet_head(**PAPER_HEAD)
         if "detector" in parts:
-            models["detector"] = build_static_detector(input_size=224, weights=None)
+            models["detector"] = build_static_detector(crop_size=224, weights=None)
     with tempfile.TemporaryDirectory(prefix="stadnet_bench_export_") as temporary:
         folder = Path(out) if out else Path(temporary)
         folder.mkdir(parents=True, exist_ok=True)

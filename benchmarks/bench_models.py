@@ -117,7 +117,7 @@ def run(quick=False, repeats=None, full_repeats=None, train_steps=None):
     per_crop = {}
     detector_224 = None
     for size in (75, 128, 224):
-        detector = build_static_detector(input_size=size, weights=None)
+        detector = build_static_detector(crop_size=size, weights=None)
         crop = np.random.default_rng(size).random((1, size, size, 3), dtype=np.float32)
         per_crop[f"{size}px"] = _summary(_timings_ms(lambda: detector.predict_on_batch(crop), repeats))
         if size == 224:

@@ -92,7 +92,7 @@ def build_models(run_dir=None, crop_size: int = 75) -> dict:
     from stadnet_keras.models.static_detector import static_class_names
 
     keras.utils.set_random_seed(0)
-    detector = build_static_detector(input_size=crop_size, weights=None)
+    detector = build_static_detector(crop_size=crop_size, weights=None)
     head = build_stadnet_head(**PAPER_HEAD)
     return {"head": head, "detector": detector, "classes": [f"class {index}" for index in range(PAPER_HEAD["num_classes"])],
             "static": static_class_names(detector), "layout": "paper",

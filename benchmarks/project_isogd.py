@@ -130,7 +130,7 @@ def simulate(out: Path, videos: int, embed_videos: int, size: int = 224) -> dict
     # --embed against prepare + embed, on the first embed_videos videos
     keras.utils.set_random_seed(0)
     detector_path = out / "detector.keras"
-    build_static_detector(input_size=size, weights=None).save(detector_path)
+    build_static_detector(crop_size=size, weights=None).save(detector_path)
     embedder = static_detector_file(detector_path)
     settings = embedder.settings(64, size)
     subset = records[:embed_videos]

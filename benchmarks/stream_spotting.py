@@ -148,7 +148,7 @@ def run(run_dir, clips: int = 16, seed: int = 100, depth_weights=None, rest_fram
     }
     if window_timing:
         full = full_model_from_run(artifacts)
-        steps, size = artifacts.sequence_length, artifacts.image_size
+        steps, size = artifacts.sequence_length, artifacts.crop_size
         pose_dim = int(artifacts.head.get_layer("pose_normalization").output.shape[-1])
         rng = np.random.default_rng(0)
         window = {

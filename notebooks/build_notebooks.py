@@ -393,7 +393,7 @@ NB03 = [
     STATIC_RUN = None   # a `stadnet train-static` output folder (metrics.json, static_detector.keras). None: smoke
     PHOTOS = "auto"     # smoke: folder of class sub-folders of images; "auto": ../shared/data/gesture_photos if present;
                         # None: use the synthetic crops of the smoke pipeline
-    INPUT_SIZE = 75     # smoke training: image side in pixels (>= 75)
+    CROP_SIZE = 75      # smoke training: image side in pixels (>= 75)
     EPOCHS = 2          # smoke training: epochs
     SMOKE = None        # None: smoke version exactly when STATIC_RUN is None
     WORK_DIR = None     # smoke pipeline folder (default runs/notebooks/smoke; a `make demo` output folder works too)
@@ -421,7 +421,7 @@ if source == "given run":
 elif source == "gesture_photos":
     static_dir = OUT / "static_photos"
     print(f"training a tiny detector on REAL photos: {photos} (one folder per class), from scratch, "
-          f"{INPUT_SIZE} px, {EPOCHS} epochs, 25 % stratified validation")
+          f"{CROP_SIZE} px, {EPOCHS} epochs, 25 % stratified validation")
 else:
     smoke = nbu.smoke_pipeline(WORK_DIR)
     static_dir = smoke.static_dir
@@ -431,7 +431,7 @@ else:
 if source == "gesture_photos" and not (static_dir / "metrics.json").is_file():
     from stadnet_keras.training.static import train_static_detector
 
-    train_static_detector(photos, static_dir, input_size=INPUT_SIZE, weights=None, epochs=EPOCHS, batch_size=8,
+    train_static_detector(photos, static_dir, crop_size=CROP_SIZE, weights=None, epochs=EPOCHS, batch_size=8,
                           validation_split=0.25, seed=0, run_eagerly=True, verbose=0)
 static = nbu.read_json(static_dir / "metrics.json")
 counts = np.asarray(static["confusion_counts"], np.int64)

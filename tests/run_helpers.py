@@ -33,7 +33,7 @@ def make_tiny_run(root, class_names=CLASS_NAMES, size=SIZE, embedding_dim=EMBEDD
 
     run = RunDirectory(root / "run").create()
     keras.utils.set_random_seed(seed)
-    detector = build_static_detector(input_size=size, weights=None, embedding_dim=embedding_dim)
+    detector = build_static_detector(crop_size=size, weights=None, embedding_dim=embedding_dim)
     head = build_stadnet_head(len(class_names), sequence_length=40, embedding_dim=embedding_dim, pose_units=8,
                               fusion_units=8, rnn_units=(8,), dynamic_units=8)
     detector_path = root / "static_detector.keras"

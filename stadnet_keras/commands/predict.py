@@ -111,7 +111,7 @@ def load_recognizer(args, config):
 
     recognizer = Recognizer.from_run(args.run, backend=given_or(args.backend, config.prepare.backend),
                                      depth_estimators=depth_estimators(args, config), person=args.person)
-    check_run_crop_size(args, config, recognizer.image_size, args.run)
+    check_run_crop_size(args, config, recognizer.crop_size, args.run)
     return recognizer
 
 

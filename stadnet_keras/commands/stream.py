@@ -210,7 +210,7 @@ def run(args) -> int:
             backend=backend_name if own_backend else None, depth_estimators=depth_estimators(args, config),
             top_k=args.top_k, keep_images=args.render is not None or preview is not None, person=args.person,
         )
-        check_run_crop_size(args, config, recognizer.image_size, args.run)
+        check_run_crop_size(args, config, recognizer.crop_size, args.run)
         pacing = fps if args.realtime and not source.is_camera else None
         pose_factory = None if keypoints is not None or own_backend else functools.partial(
             get_backend, backend_name, person=args.person)  # called in the pose thread: MediaPipe stays there

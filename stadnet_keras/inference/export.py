@@ -125,7 +125,7 @@ def parity(model, exported: ExportedModel, inputs: dict) -> dict[str, float]:
 # --------------------------------------------------------------------------- model card
 def _preprocessing(part: str, artifacts) -> dict[str, str]:
     steps = artifacts.sequence_length
-    size = artifacts.image_size
+    size = artifacts.crop_size
     sequence = (f"{steps} frames per video: shorter clips get zero frames split symmetrically (floor((T-n)/2) before, "
                 "the rest after), longer ones are trimmed symmetrically (stadnet_keras.data.sequences.pad_or_trim)")
     pose = (f"x_dyn: 129-d dynamic pose vector per frame (97-d layout {artifacts.layout!r} + velocities + "
@@ -190,7 +190,7 @@ def model_card(artifacts, part: str, format: str, path: Path, model, batch_size,
         "static_class_names": list(artifacts.static_class_names),
         "preprocessing": _preprocessing(part, artifacts),
         "sequence_length": artifacts.sequence_length if part != "detector" else None,
-        "image_size": artifacts.image_size if part != "head" else None,
+        "image_size": artifacts.crop_size if part != "head" else None,
         "source_run": _run_info(artifacts),
         "versions": versions,
     }

@@ -239,7 +239,7 @@ class StreamRecognizer:
         self.layout = layout
         self.top_k = int(top_k)
         self.keep_images = bool(keep_images)
-        self.image_size = int(static_detector.input_shape[1])
+        self.crop_size = int(static_detector.input_shape[1])
         self.sequence_length = int(head_input_shapes(head)["pose"][0])
         self.filter_kwargs = dict(filter_kwargs or {})
         self.filter = PoseStreamFilter(**self.filter_kwargs)
@@ -314,7 +314,7 @@ class StreamRecognizer:
         >>> recognizer = StreamRecognizer(head, detector, names, static_names, depth, fps=10, frame_height=240)  # doctest: +SKIP
         >>> recognizer.warm_up().push(rgb, keypoints)                                                            # doctest: +SKIP
         """
-        self.static_detector.predict_on_batch(np.zeros((2, self.image_size, self.image_size, 3), np.float32))
+        self.static_detector.predict_on_batch(np.zeros((2, self.crop_size, self.crop_size, 3), np.float32))
         if self.fast_head is not None:
             self.fast_head.warm_up(self.sequence_length)
             return self
@@ -450,7 +450,7 @@ class StreamRecognizer:
                                      hand_held=[not seen[column]])
             centres, here, angles = located["centres"], located["present"], located["angles"]
             sides = box_sides(np.asarray([depth[side]]))
-            crop = crop_hands([rgb], centres, sides, angles, here, self.frame_height, self.image_size)[0]
+            crop = crop_hands([rgb], centres, sides, angles, here, self.frame_height, self.crop_size)[0]
             crops.append(crop)
             present.append(bool(here[0]) and bool(crop.any()))
             if here[0]:

@@ -43,7 +43,7 @@ class RunArtifacts:
     class_names: list
     static_class_names: tuple
     sequence_length: int
-    image_size: int
+    crop_size: int
     layout: str
     run_dir: Path
 
@@ -77,7 +77,7 @@ def load_run(run_dir) -> RunArtifacts:
         class_names=run.class_names(head.num_classes),
         static_class_names=tuple(static_class_names(detector)),
         sequence_length=int(head.sequence_length or SEQUENCE_LENGTH),
-        image_size=int(detector.input_shape[1]),
+        crop_size=int(detector.input_shape[1]),
         layout=run.layout(),
         run_dir=run.path,
     )
@@ -136,7 +136,7 @@ class Recognizer:
         self.filter_kwargs = dict(filter_kwargs or {})
         shape = model.input_shape["left_hand"] if isinstance(model.input_shape, dict) else model.input_shape[0]
         self.sequence_length = int(shape[1])
-        self.image_size = int(shape[2])
+        self.crop_size = int(shape[2])
 
     @classmethod
     def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person=DEFAULT_PERSON) -> "Recognizer":
@@ -178,7 +178,7 @@ class Recognizer:
         sequence = self.pose(video, pose_dir, pose_format, backend=backend)
         if len(sequence) == 0:
             raise ValueError(f"{video}: no frames with pose. Received: an empty pose sequence")
-        return video_features(video, sequence, self.depth_estimators, size=self.image_size,
+        return video_features(video, sequence, self.depth_estimators, size=self.crop_size,
                               layout=self.layout, filter_kwargs=self.filter_kwargs)
 
     # ------------------------------------------------------------------ prediction
@@ -225,9 +225,9 @@ class Recognizer:
                 "predict_arrays: left, right and pose must have the same number of frames. "
                 f"Received: {left.shape}, {right.shape}, {pose.shape}"
             )
-        if left.shape[1:] != (self.image_size, self.image_size, 3) or right.shape[1:] != left.shape[1:]:
+        if left.shape[1:] != (self.crop_size, self.crop_size, 3) or right.shape[1:] != left.shape[1:]:
             raise ValueError(
-                f"predict_arrays: crops must be ({self.image_size}, {self.image_size}, 3). Received: {left.shape[1:]}, {right.shape[1:]}"
+                f"predict_arrays: crops must be ({self.crop_size}, {self.crop_size}, 3). Received: {left.shape[1:]}, {right.shape[1:]}"
             )
         scale = 255.0 if left.dtype == np.uint8 else 1.0
         return {

@@ -21,8 +21,8 @@ def small_run(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("stream_command")
     original = static_detector.build_static_detector
-    static_detector.build_static_detector = lambda input_size, weights, embedding_dim: tiny_detector(input_size,
-                                                                                                   embedding_dim)
+    static_detector.build_static_detector = lambda crop_size, weights, embedding_dim: tiny_detector(crop_size,
+                                                                                                  embedding_dim)
     try:
         run = make_tiny_run(root)
     finally:

@@ -272,7 +272,7 @@ def light_recognizer(monkeypatch):
     from stadnet_keras.inference import offline
 
     class Light:
-        class_names, image_size, person = CLASS_NAMES, SIZE, "center"
+        class_names, crop_size, person = CLASS_NAMES, SIZE, "center"
 
         def predict_video(self, video, pose_dir=None, pose_format="auto", **options):
             offline.Recognizer.pose(self, video, pose_dir, pose_format)

@@ -94,7 +94,7 @@ def test_every_reader_finds_what_the_trainer_wrote(trained, tmp_path):
     assert artifacts.class_names == CLASS_NAMES and artifacts.layout == "paper" and artifacts.sequence_length == T
     assert_same_weights(artifacts.head, head)
     assert_same_weights(artifacts.static_detector, detector)
-    assert artifacts.image_size == 75 and artifacts.static_class_names == ("0", "1", "2", "3")
+    assert artifacts.crop_size == 75 and artifacts.static_class_names == ("0", "1", "2", "3")
 
     report = evaluate_run(run.path, split="valid", out=tmp_path / "evaluation", timing_repeats=0)  # stadnet evaluate
     assert report["model"] == str(run.model_path()) and report["embeddings"] == [str(embeddings.resolve())]
