@@ -261,7 +261,7 @@ def embed_features(
             file stays; rerunning resumes). None = run to the end.
         samples_per_chunk: samples read, embedded and written together (default: about
             four detector batches of frames).
-        progress: show a tqdm progress bar.
+        progress: show a progress bar on stderr.
         static_class_names: names of the detector's static classes, stored in the file
             (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
         detector_label: how the file names the detector, its ``detector`` provenance

@@ -86,6 +86,7 @@ from stadnet_keras.data.provenance import output_attributes, preparation_setting
 from stadnet_keras.data.records import VideoRecord, check_unique
 from stadnet_keras.data.shards import shard_path, shard_records
 from stadnet_keras.failures import default_failures_path, write_failures
+from stadnet_keras.progress import progress_bar
 from stadnet_keras.workers import longest_first, resolve_workers, run_in_workers, threads_per_worker
 
 
@@ -181,7 +182,7 @@ def prepare_dataset(
             existing ``OUT`` is replaced, not reused).
         failures_path: CSV of the failures (default :func:`~stadnet_keras.failures.default_failures_path`).
         description: data-source description stored in the file's ``config`` attribute.
-        progress: show a tqdm bar (videos/s, ETA).
+        progress: show a progress bar on stderr (videos/s, ETA; :func:`~stadnet_keras.progress.progress_bar`).
         on_video_done: called in this process with the count of videos finished so far
             (done or failed) after each one is in the store (tests use it to interrupt a run).
         keep_parts: keep the part files (and ``OUT.parts``) after they are in the output.
@@ -293,10 +294,7 @@ def _prepare_locked(records, out: Path, class_names, config: PreparationConfig, 
         threads = threads_per_worker(workers) if workers > 1 else None
         bar = None
         if progress and todo:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(todo), unit="video", desc=f"prepare ({workers} worker{'s' if workers > 1 else ''})",
-                       dynamic_ncols=True)
+            bar = progress_bar(total=len(todo), unit="video", desc=f"prepare ({workers} worker{'s' if workers > 1 else ''})")
         finished = 0
         done = 0
         last_video = time.perf_counter()

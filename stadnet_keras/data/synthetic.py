@@ -586,7 +586,7 @@ def write_synthetic_dataset(
         fps: frame rate.
         trajectories: explicit trajectory names (default: the first ones of :data:`TRAJECTORIES`).
         shapes: explicit shape names (default: the first ones of :data:`SHAPES`).
-        progress: show a tqdm bar.
+        progress: show a progress bar on stderr.
 
     Returns:
         :class:`SynthResult` with the records (``pose_dir`` set) and class names.

@@ -37,6 +37,7 @@ from pathlib import Path
 
 from stadnet_keras.failures import FAILURES_FILE, write_failures
 from stadnet_keras.io import atomic_write_text
+from stadnet_keras.progress import progress_bar
 from stadnet_keras.pose.openpose import list_openpose_frames, write_openpose_dir
 from stadnet_keras.workers import longest_first, resolve_workers, run_in_workers
 
@@ -194,7 +195,7 @@ def extract_videos(input_path, out, backend: str = "mediapipe", workers: int | s
         backend_kwargs: keyword arguments of the backend.
         max_frames: only the first frames of each video.
         force: redo videos that already have their done-marker.
-        progress: show a tqdm bar on stderr.
+        progress: show a progress bar on stderr (:func:`~stadnet_keras.progress.progress_bar`).
 
     Returns:
         An :class:`ExtractResult`; ``out/failures.csv`` lists this run's failures.
@@ -205,8 +206,6 @@ def extract_videos(input_path, out, backend: str = "mediapipe", workers: int | s
     print(result.summary())
     ```
     """
-    from tqdm import tqdm
-
     started = time.time_ns()
     output = Path(out)
     backend_kwargs = dict(backend_kwargs or {})
@@ -229,7 +228,7 @@ def extract_videos(input_path, out, backend: str = "mediapipe", workers: int | s
             pending.append((video, folder))
 
     done = 0
-    bar = tqdm(total=len(listed), initial=skipped, unit="video", desc="extract-pose", file=sys.stderr, disable=not progress)
+    bar = progress_bar(total=len(listed), initial=skipped, unit="video", desc="extract-pose", enabled=progress)
 
     def finish(item, failure) -> None:
         nonlocal done
