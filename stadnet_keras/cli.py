@@ -105,7 +105,7 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
 
 
 def main(argv=None) -> int:
-    from stadnet_keras.commands.logs import quiet_logs
+    from stadnet_keras.commands.logs import command_messages, quiet_logs
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
         return 2
     args = sub.parse_args(argv[1:])
     level = log_level(parser.parse_args(leading), args)
-    with quiet_logs(level) as active:
+    with quiet_logs(level) as active, command_messages(name, active):
         try:
             return int(module.run(args) or 0)
         except (ValueError, FileNotFoundError) as error:

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import shutil
@@ -63,6 +64,8 @@ from stadnet_keras.data.hdf5 import open_hdf5
 from stadnet_keras.data.hdf5_reader import SampleFile
 from stadnet_keras.data.hdf5_writer import embeddings_writer
 from stadnet_keras.io import atomic_path, file_sha256, partial_path
+
+logger = logging.getLogger(__name__)
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -180,7 +183,7 @@ def _check_partial_fingerprints(partial, wanted: dict) -> None:
         with open_hdf5(partial, what="unfinished embeddings file") as handle:
             stored = {key: handle.attrs.get(key) for key in wanted}
     except ValueError:
-        print(f"embed: {partial}: unreadable unfinished file (a run killed while writing it); starting again")
+        logger.warning(f"{partial}: unreadable unfinished file (a run killed while writing it); starting again")
         partial.unlink()
         return
     what = {"detector_sha256": "another detector", "source_fingerprint": "another version of the features file"}

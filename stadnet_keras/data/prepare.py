@@ -68,9 +68,9 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import shutil
-import sys
 import time
 from collections import Counter
 from functools import partial
@@ -88,6 +88,8 @@ from stadnet_keras.data.shards import shard_path, shard_records
 from stadnet_keras.failures import default_failures_path, write_failures
 from stadnet_keras.progress import progress_bar
 from stadnet_keras.workers import longest_first, resolve_workers, run_in_workers, threads_per_worker
+
+logger = logging.getLogger(__name__)
 
 
 def _size(count: float) -> str:
@@ -225,9 +227,9 @@ def prepare_dataset(
 def _report_changed(changed: Sequence[str]) -> None:
     """Say which videos are prepared again because their file changed (at most five named)."""
     for video in list(changed)[:5]:
-        print(f"prepare: video {video} changed since it was prepared (size/mtime); preparing it again", file=sys.stderr)
+        logger.warning(f"video {video} changed since it was prepared (size/mtime); preparing it again")
     if len(changed) > 5:
-        print(f"prepare: ... and {len(changed) - 5} more changed videos, prepared again", file=sys.stderr)
+        logger.warning(f"... and {len(changed) - 5} more changed videos, prepared again")
 
 
 def _prepare_locked(records, out: Path, class_names, config: PreparationConfig, workers, shard, depth_estimators,

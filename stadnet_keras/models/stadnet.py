@@ -35,6 +35,7 @@ right-padded, so on a GPU the recurrent layers use the generic kernel, not cuDNN
 
 from __future__ import annotations
 
+import logging
 import os
 
 import keras
@@ -55,6 +56,8 @@ from stadnet_keras.parameters import (
     RNN_UNITS,
     SEQUENCE_LENGTH,
 )
+
+logger = logging.getLogger(__name__)
 
 
 # ---------------------------------------------------------------------------------------
@@ -597,7 +600,7 @@ def load_weights_by_name(target, source, exclude=(), skip_mismatch=False, verbos
         exclude: layer names not to copy.
         skip_mismatch: if True, layers whose weight shapes differ are skipped and
             reported; if False (default) they raise ``ValueError``.
-        verbose: print the report.
+        verbose: log the report (INFO, logger ``stadnet_keras.models.stadnet``).
 
     Returns:
         dict with ``copied`` (layer names copied), ``missing`` (source layers with
@@ -639,7 +642,7 @@ def load_weights_by_name(target, source, exclude=(), skip_mismatch=False, verbos
             f"(source vs target). Received: {details}"
         )
     if verbose:
-        print(
+        logger.info(
             f"load_weights_by_name: copied {len(report['copied'])} layers {report['copied']}; "
             f"missing in target {report['missing']}; mismatched {list(report['mismatched'])}; "
             f"not loaded in target {report['not_loaded']}"

@@ -47,10 +47,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import time
 from pathlib import Path
 
 import numpy as np
+
+logger = logging.getLogger(__name__)
 
 ESTIMATORS = ("neck", "left", "right")
 TARGETS = {"neck": "neck_depth", "left": "left_hand_depth", "right": "right_hand_depth"}
@@ -379,7 +382,7 @@ def train_depth_estimators(
         if estimator in document["estimators"] and path.is_file():
             models[estimator] = keras.saving.load_model(path, compile=False)
             if verbose:
-                print(f"train-depth: {estimator} already trained in {out_dir}; skipping (use --overwrite)")
+                logger.info(f"{estimator} already trained in {out_dir}; skipping (use --overwrite)")
             continue
         x = data[INPUTS[estimator]]
         y = data[TARGETS[estimator]]
@@ -392,8 +395,8 @@ def train_depth_estimators(
                     f"Received: {int(valid.sum())} usable rows of {n}"
                 )
         if verbose:
-            print(f"train-depth: {estimator} estimator on {int(masks['train'].sum())} rows "
-                  f"(validation {int(masks['valid'].sum())}, test {int(masks['test'].sum())})")
+            logger.info(f"{estimator} estimator on {int(masks['train'].sum())} rows "
+                        f"(validation {int(masks['valid'].sum())}, test {int(masks['test'].sum())})")
         model, fit_info = _fit_one(estimator, x, y, masks, settings, seed + index, verbose)
         prediction = np.asarray(model.predict(x[masks["test"]], batch_size=4096, verbose=0)).reshape(-1)
         result = regression_metrics(y[masks["test"]], prediction, baseline=float(np.mean(y[masks["train"]])))
@@ -408,9 +411,9 @@ def train_depth_estimators(
         document["elapsed_seconds"] = round(time.monotonic() - started, 1)
         atomic_write_json(metrics_path, document, sort_keys=True)
         if verbose:
-            print(f"train-depth: {estimator}: held-out RMSE {result['rmse_cm']:.1f} cm "
-                  f"(constant-mean predictor {result['constant_mean_rmse_cm']:.1f} cm), "
-                  f"MSE {result['mse_m2']:.2e} m^2")
+            logger.info(f"{estimator}: held-out RMSE {result['rmse_cm']:.1f} cm "
+                        f"(constant-mean predictor {result['constant_mean_rmse_cm']:.1f} cm), "
+                        f"MSE {result['mse_m2']:.2e} m^2")
     bundle = DepthEstimators(models["neck"], models["left"], models["right"], layout=layout,
                              default_depth=default_depth)
     config = dict(bundle.get_config(), files=MODEL_FILES, version=_version(), trained_by=document["command"])

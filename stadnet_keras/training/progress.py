@@ -4,7 +4,7 @@
   output) turns ``"auto"`` into Keras' ``fit(verbose=...)``: a per-batch progress bar (1)
   when standard output is a terminal, one line per epoch (2) when it is a file or a pipe
   (a log stays readable), ``0`` for silence.
-- :class:`PhaseHeadings` prints one line when each stage of a schedule starts: its name,
+- :class:`PhaseHeadings` logs one line (INFO) when each stage of a schedule starts: its name,
   its place in the schedule, its epochs on the global counter and what is trainable.
 
 Example:
@@ -16,9 +16,13 @@ model.fit(data, epochs=4, verbose=keras_verbosity("auto"))
 
 from __future__ import annotations
 
+import logging
+
 import keras
 
 from stadnet_keras.progress import PROGRESS_CHOICES, keras_verbosity
+
+logger = logging.getLogger(__name__)
 
 def phase_heading(name: str, index: int, bounds, trainable=None) -> str:
     """One line announcing stage ``index`` of ``bounds`` (``[(name, start, end), ...]``, end exclusive).
@@ -36,13 +40,13 @@ def phase_heading(name: str, index: int, bounds, trainable=None) -> str:
 
 
 class PhaseHeadings(keras.callbacks.Callback):
-    """Prints :func:`phase_heading` when each stage of a run starts (``fit_phases`` tells it the stage).
+    """Logs :func:`phase_heading` when each stage of a run starts (``fit_phases`` tells it the stage).
 
     Args:
         bounds: ``[(name, start, end), ...]`` of the whole run (pre-training included;
             stages without epochs are left out of the numbering).
         describe: ``callable(model, name) -> list of trainable layer names`` (optional).
-        log: where the line goes (default: ``print``, flushed).
+        log: where the line goes (default: this module's logger, at INFO).
     """
 
     def __init__(self, bounds, describe=None, log=None):
@@ -50,7 +54,7 @@ class PhaseHeadings(keras.callbacks.Callback):
         self.bounds = [tuple(item) for item in bounds if item[2] > item[1]]  # stages with epochs
         self.names = [item[0] for item in self.bounds]
         self.describe = describe
-        self.log = log or (lambda text: print(text, flush=True))
+        self.log = log or logger.info
         self.phase = None
 
     def set_phase(self, phase, index):

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import math
 import threading
 from pathlib import Path
@@ -54,6 +55,8 @@ from stadnet_keras.training.augmentation import Augmentation, background_mask, c
 from stadnet_keras.training.batch_norm import RECALIBRATION_BATCH, override_batch_norm_momentum, recalibrate_batch_norm
 from stadnet_keras.training.compiling import FusedAdam, compile_for_fit, without_graph_optimizer
 from stadnet_keras.training.progress import keras_verbosity
+
+logger = logging.getLogger(__name__)
 
 #: the public names: Augmentation, background_mask and the BatchNorm and grappler helpers live in
 #: augmentation.py, batch_norm.py and compiling.py and are importable from here too
@@ -451,10 +454,10 @@ def train_static_detector(
         if verbose:
             kept = "" if len(train_indices) == all_train else f" (1 frame in {int(frame_stride)}: {len(train_indices)} of {all_train})"
             checked = "" if len(valid_strided) == len(valid_indices) else f" ({len(valid_strided)} checked)"
-            print(f"train-static: {len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops{checked}, "
-                  f"{len(source.class_names)} classes, {int(detector.crop_size)} px, weights {weights or 'none'}; "
-                  f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step{'' if len(train_data) == 1 else 's'}",
-                  flush=True)
+            logger.info(f"{len(train_indices)} training crops{kept}, {len(valid_indices)} validation crops{checked}, "
+                        f"{len(source.class_names)} classes, {int(detector.crop_size)} px, weights {weights or 'none'}; "
+                        f"{int(epochs)} epoch{'' if int(epochs) == 1 else 's'} of {len(train_data)} step"
+                        f"{'' if len(train_data) == 1 else 's'}")
         # graph_optimizer=False: grappler off for the train and predict steps
         with contextlib.nullcontext() if graph_optimizer else without_graph_optimizer():
             with override_batch_norm_momentum(detector, batch_norm_momentum):

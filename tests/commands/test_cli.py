@@ -164,3 +164,64 @@ def test_verbose_and_debug_are_accepted_before_or_after_the_command(tmp_path, ca
     assert "Traceback (most recent call last)" in err and err.strip().splitlines()[-1].startswith("stadnet merge: error:")
     assert main(["merge", "--out", str(tmp_path / "m.h5"), str(missing)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1  # without --debug: one line
+
+
+#: The one result writer outside commands/: the stream's gesture lines on stdout (docs/architecture.md#messages)
+PRINTING_LIBRARY_MODULES = ("inference/stream_outputs.py",)
+
+
+def test_library_code_does_not_print():
+    """Library messages go through logging (the command adds ``stadnet <command>: ``), never ``print``."""
+    printing = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        relative = path.relative_to(PACKAGE).as_posix()
+        if relative.startswith("commands/") or relative in ("cli.py", "__main__.py", "pipeline.py"):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        printing += [f"{relative}:{node.lineno}" for node in ast.walk(tree) if isinstance(node, ast.Call)
+                     and isinstance(node.func, ast.Name) and node.func.id == "print"]
+    assert sorted({place.split(":")[0] for place in printing}) == list(PRINTING_LIBRARY_MODULES), printing
+
+
+def test_library_messages_reach_stderr_prefixed_with_the_innermost_command(capsys):
+    import logging
+    import types
+
+    library = logging.getLogger("stadnet_keras.data.prepare")
+    package = logging.getLogger("stadnet_keras")
+    level_before, handlers_before = package.level, list(package.handlers)
+
+    def inner(args):
+        library.info("video b.avi prepared")
+        return 0
+
+    def outer(args):
+        library.info("a notice")
+        library.warning("video a.avi changed since it was prepared (size/mtime); preparing it again")
+        library.debug("only with --debug")
+        assert main(["test-inner"]) == 0
+        library.info("back in the outer command")
+        print('{"result": 1}')
+        return 0
+
+    try:
+        for name, run in (("test-outer", outer), ("test-inner", inner)):
+            COMMANDS.register(name, types.SimpleNamespace(configure_parser=lambda parser: None, run=run), help="test")
+        assert main(["test-outer"]) == 0
+        printed = capsys.readouterr()
+        assert printed.out == '{"result": 1}\n'  # stdout holds only the result
+        assert printed.err.splitlines() == [
+            "stadnet test-outer: a notice",
+            "stadnet test-outer: video a.avi changed since it was prepared (size/mtime); preparing it again",
+            "stadnet test-inner: video b.avi prepared",
+            "stadnet test-outer: back in the outer command",
+        ]
+        assert main(["--debug", "test-outer"]) == 0
+        assert "stadnet test-outer: only with --debug" in capsys.readouterr().err.splitlines()
+    finally:
+        for name in ("test-outer", "test-inner"):
+            if name in COMMANDS:
+                COMMANDS.unregister(name)
+    assert (package.level, package.handlers) == (level_before, handlers_before)  # put back after the command
+    library.info("outside a command")
+    assert "outside a command" not in capsys.readouterr().err

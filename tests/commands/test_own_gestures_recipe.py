@@ -102,7 +102,7 @@ def test_own_gestures_recipe_runs_as_written_on_a_folder_per_class(tmp_path, mon
             assert "prepare: splits per class, a seeded fraction" in printed.out
         if words[0] == "train":
             assert "train: static detector of the embeddings" in printed.out
-            assert "== stage 1/1 all: epochs 1-2 of 2" in printed.out
+            assert "stadnet train: == stage 1/1 all: epochs 1-2 of 2" in printed.err  # a notice: stderr
     run = Path("runs/mine")
     assert (run / "static_detector.keras").is_file() and (run / "head.keras").is_file()
     metrics = json.loads((run / "evaluation" / "test" / "metrics.json").read_text())

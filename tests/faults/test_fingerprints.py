@@ -18,7 +18,7 @@ def _prepare(synth, records, out, **options):
                            progress=False, **options)
 
 
-def test_a_replaced_video_is_prepared_again(tmp_path, capsys):
+def test_a_replaced_video_is_prepared_again(tmp_path, caplog):
     import h5py
 
     synth = tiny_set(tmp_path / "set")
@@ -28,11 +28,12 @@ def test_a_replaced_video_is_prepared_again(tmp_path, capsys):
     replaced = records[1].path
     status = replaced.stat()
     os.utime(replaced, ns=(status.st_atime_ns, status.st_mtime_ns + 10**9))  # same size, a newer file
-    capsys.readouterr()
-    again = _prepare(synth, records, out)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="stadnet_keras"):
+        again = _prepare(synth, records, out)
     assert (again.done, again.skipped, again.failed) == (1, 1, 0)
-    assert (f"prepare: video {records[1].video} changed since it was prepared (size/mtime); preparing it again"
-            in capsys.readouterr().err)
+    assert (f"video {records[1].video} changed since it was prepared (size/mtime); preparing it again"
+            in [record.getMessage() for record in caplog.records if record.name == "stadnet_keras.data.prepare"])
     with h5py.File(out, "r") as handle:
         assert handle["video_fingerprint"][1].tolist() == [status.st_size, status.st_mtime_ns + 10**9]
     assert _prepare(synth, records, out).done == 0  # and then it is up to date

@@ -13,7 +13,7 @@ from stadnet_keras.depth.synthetic import generate_depth_pairs  # noqa: E402
 TINY = (4,) * 8
 
 
-def test_train_command_writes_models_and_metrics_and_resumes(tmp_path, capsys):
+def test_train_command_writes_models_and_metrics_and_resumes(tmp_path, caplog):
     import argparse
 
     from stadnet_keras.commands import train_depth as train_command
@@ -42,9 +42,10 @@ def test_train_command_writes_models_and_metrics_and_resumes(tmp_path, capsys):
     assert np.all(np.isfinite(loaded.predict(body)["neck"]))
     # the same settings again skip the finished estimators (resume); files are untouched
     stamps = {name: (out / name).stat().st_mtime_ns for name in MODEL_FILES.values()}
-    capsys.readouterr()
-    train_module.train_depth_estimators(out, synthetic=600, seed=2, epochs=2, batch_size=64, hidden_units=TINY, verbose=1)
-    assert capsys.readouterr().out.count("skipping") == 3
+    caplog.clear()
+    with caplog.at_level("INFO", logger="stadnet_keras"):
+        train_module.train_depth_estimators(out, synthetic=600, seed=2, epochs=2, batch_size=64, hidden_units=TINY, verbose=1)
+    assert sum("skipping" in record.getMessage() for record in caplog.records) == 3
     assert stamps == {name: (out / name).stat().st_mtime_ns for name in MODEL_FILES.values()}
     with pytest.raises(SystemExit):
         parser.parse_args(["--synthetic", "10", "--pairs", "x.h5", "--out", "o"])
