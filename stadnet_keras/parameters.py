@@ -1,5 +1,7 @@
-"""The pipeline's parameters, each stated once: the crop side ``S``, Inception V3's minimum,
-``T`` and the head's widths, with the two checks made on the crop side.
+"""The pipeline's parameters, each stated once: crop side, Inception V3's minimum, ``T``, widths.
+
+The crop side ``S``, Inception V3's minimum, ``T`` and the head's widths, and the two
+checks made on the crop side (:func:`check_crop_side`, :func:`check_crop_size`).
 
 Every stage reads its defaults here: the hand crops (:mod:`stadnet_keras.hands`,
 :mod:`stadnet_keras.clip`), the fixed-length sequences (:mod:`stadnet_keras.data.sequences`),

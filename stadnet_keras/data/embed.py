@@ -1,4 +1,4 @@
-"""``stadnet embed``: features HDF5 → embeddings HDF5 with a static detector.
+"""Features HDF5 -> embeddings HDF5 with a static detector: the work of ``stadnet embed``.
 
 The embeddings file is described in ``docs/architecture.md#embeddings-file``.
 

@@ -1,4 +1,4 @@
-"""``stadnet merge``: join sharded features (or embeddings) files into one.
+"""Join sharded features (or embeddings) files into one: the work of ``stadnet merge``.
 
 Shards written by ``stadnet prepare --shard i/n`` carry a ``shard = "i/n"`` attribute.
 :func:`merge_files` checks that the inputs are all ``n`` shards exactly once (or, for

@@ -1,4 +1,4 @@
-"""``stadnet prepare``: videos (+ pose) -> features HDF5, parallel, shardable, resumable (§6).
+"""A whole ``stadnet prepare`` run: videos (+ pose) -> features HDF5, parallel, shardable, resumable (§6).
 
 This module runs the whole set (:func:`prepare_dataset`); each job of a run has its module:
 

@@ -1,11 +1,12 @@
-"""End-to-end recognition from RGB video: offline (:class:`Recognizer`) and live (:class:`StreamRecognizer`).
+"""Offline recognition of whole clips (:class:`Recognizer`) and the run loading it shares with the live path.
 
 Offline, one clip: pose (MediaPipe Holistic, or OpenPose JSON) -> skeleton filter ->
 depth -> ``x_dyn`` and oriented hand crops (:func:`stadnet_keras.clip.video_features`)
 -> symmetric pad / trim to ``T`` -> full StaDNet -> top-k dynamic gestures and per-frame
 static gestures of each hand.
 
-Live, a stream of frames: the skeleton filter runs in its streaming form, each filtered
+Live (:class:`~stadnet_keras.inference.live.StreamRecognizer`, :mod:`.live`), a stream of
+frames: the skeleton filter runs in its streaming form, each filtered
 frame's two hand crops go through the static detector once and their embeddings are
 kept in a ring buffer, so a new frame costs two CNN passes, never a whole window. A
 motion-energy spotter (:mod:`stadnet_keras.spotting`) cuts the stream into gestures;

@@ -1,0 +1,1 @@
+"""Poses, NumPy and OpenCV only: keypoints, pose files and backends, person choice, the skeleton filter, descriptors."""

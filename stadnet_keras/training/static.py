@@ -1,4 +1,4 @@
-"""``stadnet train-static``: train the static hand gesture detector ``g_sta``.
+"""Train the static hand gesture detector ``g_sta`` on crops: the work of ``stadnet train-static``.
 
 Two kinds of training data:
 
