@@ -6,6 +6,11 @@ the work by calling the library (imported inside ``run``, so ``stadnet <cmd> --h
 never imports TensorFlow). The table below names them; a module is imported only when its
 command runs, so ``stadnet --help`` and the NumPy-only commands stay fast.
 
+Messages (``docs/architecture.md#messages``): results a user pipes are the command's
+``print`` to stdout; the library's notices and warnings (``stadnet_keras.*`` loggers) are
+shown on stderr as ``stadnet <command>: <message>`` (:func:`command_messages`); an error
+is the one line ``stadnet <command>: error: ...`` of :func:`main`.
+
 Logs are quiet by default: TensorFlow's, absl's and MediaPipe's own messages are hidden
 (:mod:`stadnet_keras.commands.logs`); ``--verbose`` shows their warnings and errors,
 ``--debug`` everything plus full Python tracebacks. Both go before or after the command
@@ -15,6 +20,8 @@ name (``stadnet --verbose train ...`` or ``stadnet train ... --verbose``).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import logging
 import sys
 from typing import Protocol
 
@@ -104,8 +111,60 @@ def command_parser(name: str) -> tuple[argparse.ArgumentParser, object]:
     return parser, module
 
 
+#: the package's root logger, and its level while a command runs (per ``--verbose`` / ``--debug`` level)
+PACKAGE_LOGGER = "stadnet_keras"
+PACKAGE_LEVEL = {"quiet": logging.INFO, "verbose": logging.INFO, "debug": logging.DEBUG}
+_messages = {"commands": [], "handler": None}
+
+
+class CommandMessages(logging.Handler):
+    """One line ``stadnet <command>: <message>`` on the current ``sys.stderr`` per record.
+
+    The command is the innermost of :func:`command_messages`; ``sys.stderr`` is looked up
+    per record, so a filtered or captured stderr gets the line.
+    """
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            commands = _messages["commands"]
+            prefix = f"stadnet {commands[-1]}: " if commands else "stadnet: "
+            sys.stderr.write(prefix + record.getMessage() + "\n")
+            sys.stderr.flush()
+        except Exception:  # a message must never end a command
+            self.handleError(record)
+
+
+@contextlib.contextmanager
+def command_messages(command: str, level: str | None = None):
+    """Show the package's log messages on stderr, prefixed ``stadnet <command>: ``, for the block.
+
+    Nested blocks (a pipeline running commands) name the innermost command; the handler
+    and the logger's level are put back when each block ends.
+
+    Args:
+        command: the command's name (``"prepare"``).
+        level: ``"quiet"``, ``"verbose"`` (INFO and above) or ``"debug"`` (DEBUG too); None: quiet.
+    """
+    package = logging.getLogger(PACKAGE_LOGGER)
+    outermost = _messages["handler"] is None
+    if outermost:
+        _messages["handler"] = CommandMessages()
+        package.addHandler(_messages["handler"])
+    previous_level = package.level
+    package.setLevel(PACKAGE_LEVEL.get(level or "quiet", logging.INFO))
+    _messages["commands"].append(command)
+    try:
+        yield
+    finally:
+        _messages["commands"].pop()
+        package.setLevel(previous_level)
+        if outermost:
+            package.removeHandler(_messages["handler"])
+            _messages["handler"] = None
+
+
 def main(argv=None) -> int:
-    from stadnet_keras.commands.logs import command_messages, quiet_logs
+    from stadnet_keras.commands.logs import quiet_logs
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()

@@ -1,14 +1,7 @@
-"""What ``stadnet`` shows on stderr: the package's messages, and TensorFlow's, absl's and MediaPipe's logs.
+"""Quiet by default: what ``stadnet`` shows of TensorFlow's, absl's and MediaPipe's own logs.
 
-**The package's messages.** Library code never prints: its notices and warnings go to
-``logging.getLogger(__name__)`` (loggers ``stadnet_keras.*``). While a command runs,
-:func:`command_messages` shows them on stderr as one line each, ``stadnet <command>:
-<message>`` (the innermost command's name when ``stadnet demo`` or ``stadnet paper`` runs
-steps): INFO and above, DEBUG too with ``--debug``. Results a user pipes (JSON, tables,
-summaries) are the command's own ``print`` to stdout; an error is the one line
-``stadnet <command>: error: ...`` of :func:`stadnet_keras.cli.main`.
-
-**Other libraries' logs** are quiet by default.
+(The package's own messages, ``stadnet_keras.*`` loggers, are shown by
+:func:`stadnet_keras.cli.command_messages`: ``docs/architecture.md#messages``.)
 
 On a CPU-only machine TensorFlow and MediaPipe print about 25 lines per command before
 any work (oneDNN, "Unable to register cuDNN factory ... already registered", "computation
@@ -36,8 +29,8 @@ not inside an already filtered ``stadnet demo``).
 
 Example:
 ```python
-from stadnet_keras.commands.logs import command_messages, quiet_logs
-with quiet_logs("quiet") as level, command_messages("prepare", level):
+from stadnet_keras.commands.logs import quiet_logs
+with quiet_logs("quiet"):
     run_the_command()
 ```
 """
@@ -170,66 +163,7 @@ class NativeLogFilter:
         self.saved = None
 
 
-_current = {"level": None, "commands": [], "handler": None}
-
-#: the package's root logger; its messages are shown while a command runs
-PACKAGE_LOGGER = "stadnet_keras"
-#: the package's level per stadnet level (INFO: notices; DEBUG: with ``--debug``)
-PACKAGE_LEVEL = {"quiet": logging.INFO, "verbose": logging.INFO, "debug": logging.DEBUG}
-
-
-class CommandMessages(logging.Handler):
-    """One line ``stadnet <command>: <message>`` on the current ``sys.stderr`` per record.
-
-    The command is the innermost of those :func:`command_messages` entered; ``sys.stderr``
-    is looked up for each record, so a filtered or captured stderr gets the line.
-    """
-
-    def emit(self, record: logging.LogRecord) -> None:
-        try:
-            commands = _current["commands"]
-            prefix = f"stadnet {commands[-1]}: " if commands else "stadnet: "
-            sys.stderr.write(prefix + record.getMessage() + "\n")
-            sys.stderr.flush()
-        except Exception:  # a message must never end a command
-            self.handleError(record)
-
-
-@contextlib.contextmanager
-def command_messages(command: str, level: str | None = None):
-    """Show the package's log messages on stderr, prefixed ``stadnet <command>: ``, for the block.
-
-    Nested blocks (a pipeline running commands) name the innermost command; the handler
-    and the logger's level are put back when the outermost block ends.
-
-    Args:
-        command: the command's name (``"prepare"``).
-        level: ``"quiet"``, ``"verbose"`` or ``"debug"`` (None: quiet).
-
-    Example:
-    >>> import logging, sys
-    >>> sys.stderr = sys.stdout  # doctest only: show stderr here
-    >>> with command_messages("prepare"):
-    ...     logging.getLogger("stadnet_keras.data.prepare").warning("video a.avi changed; preparing it again")
-    stadnet prepare: video a.avi changed; preparing it again
-    >>> sys.stderr = sys.__stderr__
-    """
-    package = logging.getLogger(PACKAGE_LOGGER)
-    outermost = _current["handler"] is None
-    if outermost:
-        _current["handler"] = CommandMessages()
-        package.addHandler(_current["handler"])
-    previous_level = package.level
-    package.setLevel(PACKAGE_LEVEL.get(level or "quiet", logging.INFO))
-    _current["commands"].append(command)
-    try:
-        yield
-    finally:
-        _current["commands"].pop()
-        package.setLevel(previous_level)
-        if outermost:
-            package.removeHandler(_current["handler"])
-            _current["handler"] = None
+_current = {"level": None}
 
 
 def current_level() -> str | None:
