@@ -50,7 +50,7 @@ os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
 
 #: Videos of ChaLearn IsoGD (train 35,878 + valid 5,784 + test 6,271).
 ISOGD_VIDEOS = 47_933
-#: issue 17, idle 2-core machine (results.md "prepare: workers, assembly and disk"): two
+#: Measured on an idle 2-core machine (results.md "prepare: workers, assembly and disk"): two
 #: workers kept 1.95-1.97 cores busy, 1.56x (median) one worker; one worker used 1.15-1.30 cores.
 CORES_TWO_WORKERS = 1.96
 CORES_PER_WORKER = 1.15
@@ -100,11 +100,10 @@ def _prepare(synth, records, out: Path, encoding: str, size: int, **options):
 
 def _decode_cost(path: Path, name: str = "left", crops: int = 400) -> float:
     """Milliseconds to read one crop (decode included), over the first ``crops`` present crops."""
-    import h5py
-
     from stadnet_keras.data.crops_codec import crop_dataset
+    from stadnet_keras.data.hdf5 import open_hdf5
 
-    with h5py.File(path, "r") as handle:
+    with open_hdf5(path) as handle:
         view = crop_dataset(handle, name)
         count, steps = view.shape[:2]
         rows = min(count, max(1, crops // steps))
@@ -140,7 +139,7 @@ def simulate(out: Path, videos: int, embed_videos: int, size: int = 224) -> dict
     # --embed against prepare + embed, on the first embed_videos videos
     keras.utils.set_random_seed(0)
     detector_path = out / "detector.keras"
-    build_static_detector(input_size=size, weights=None).save(detector_path)
+    build_static_detector(crop_size=size, weights=None).save(detector_path)
     embedder = static_detector_file(detector_path)
     settings = embedder.settings(64, size)
     subset = records[:embed_videos]

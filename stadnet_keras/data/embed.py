@@ -1,4 +1,6 @@
-"""``stadnet embed``: features HDF5 → embeddings HDF5 with a static detector (DESIGN §7).
+"""Features HDF5 -> embeddings HDF5 with a static detector: the work of ``stadnet embed``.
+
+The embeddings file is described in ``docs/architecture.md#embeddings-file``.
 
 For every frame and hand of a features file, the static detector ``g_sta`` gives the
 hand embedding (what the StaDNet head is trained on) and the static gesture
@@ -48,6 +50,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import shutil
@@ -61,6 +64,8 @@ from stadnet_keras.data.hdf5 import open_hdf5
 from stadnet_keras.data.hdf5_reader import SampleFile
 from stadnet_keras.data.hdf5_writer import embeddings_writer
 from stadnet_keras.io import atomic_path, file_sha256, partial_path
+
+logger = logging.getLogger(__name__)
 
 #: datasets copied verbatim from the features file (when present)
 COPIED_DATASETS = ("pose", "label", "length", "video", "split", "hand_present", "fps")
@@ -178,7 +183,7 @@ def _check_partial_fingerprints(partial, wanted: dict) -> None:
         with open_hdf5(partial, what="unfinished embeddings file") as handle:
             stored = {key: handle.attrs.get(key) for key in wanted}
     except ValueError:
-        print(f"embed: {partial}: unreadable unfinished file (a run killed while writing it); starting again")
+        logger.warning(f"{partial}: unreadable unfinished file (a run killed while writing it); starting again")
         partial.unlink()
         return
     what = {"detector_sha256": "another detector", "source_fingerprint": "another version of the features file"}
@@ -248,7 +253,8 @@ def embed_features(
     detector.
 
     Args:
-        features_path: features HDF5 (``left``, ``right``, ``pose``, … see DESIGN §7).
+        features_path: features HDF5 (``left``, ``right``, ``pose``, … see
+            ``docs/architecture.md#features-file``).
         detector: a loaded static detector model (``stadnet embed`` loads the
             ``.keras`` file; this module stays below the models stage).
         out_path: embeddings HDF5 to write.
@@ -258,7 +264,7 @@ def embed_features(
             file stays; rerunning resumes). None = run to the end.
         samples_per_chunk: samples read, embedded and written together (default: about
             four detector batches of frames).
-        progress: show a tqdm progress bar.
+        progress: show a progress bar on stderr.
         static_class_names: names of the detector's static classes, stored in the file
             (default: ``detector.class_names``, else ``"0"``, ``"1"``, …).
         detector_label: how the file names the detector, its ``detector`` provenance

@@ -16,7 +16,7 @@ The per-frame path, for each frame that comes in (:meth:`StreamRecognizer.push`)
 4. the motion energy of the scale-normalised skeleton between this frame and the
    previous one (:func:`stadnet_keras.spotting.motion_energy`) feeds the
    :class:`~stadnet_keras.spotting.MotionSpotter`;
-5. **incremental recurrent state** (issue 15): from the frame a candidate segment starts,
+5. **incremental recurrent state**: from the frame a candidate segment starts,
    each frame advances the head's recurrent layers by one step
    (:meth:`stadnet_keras.models.fast_head.FastHead.step`, the head's own weights); when
    the spotter closes the segment, its class comes from the state at its end
@@ -181,7 +181,7 @@ class StreamRecognizer:
     after frame ``e - 2`` and steps frames ``e - 1``, ``e`` with rows computed over
     ``s … e`` (edges replicated at ``e``). The class is ``classify`` of that state.
 
-    *What is classified* (the decision of issue 15): the segment's own frames, not
+    *What is classified*: the segment's own frames, not
     padded: frames ``s … min(e, s + T - 1)`` (a segment longer than ``T`` is classified
     on its first ``T`` frames; the steps stop there). The offline path
     (:meth:`segment_inputs`, the fallback) pads / trims symmetrically to ``T``, whose
@@ -239,7 +239,7 @@ class StreamRecognizer:
         self.layout = layout
         self.top_k = int(top_k)
         self.keep_images = bool(keep_images)
-        self.image_size = int(static_detector.input_shape[1])
+        self.crop_size = int(static_detector.input_shape[1])
         self.sequence_length = int(head_input_shapes(head)["pose"][0])
         self.filter_kwargs = dict(filter_kwargs or {})
         self.filter = PoseStreamFilter(**self.filter_kwargs)
@@ -314,7 +314,7 @@ class StreamRecognizer:
         >>> recognizer = StreamRecognizer(head, detector, names, static_names, depth, fps=10, frame_height=240)  # doctest: +SKIP
         >>> recognizer.warm_up().push(rgb, keypoints)                                                            # doctest: +SKIP
         """
-        self.static_detector.predict_on_batch(np.zeros((2, self.image_size, self.image_size, 3), np.float32))
+        self.static_detector.predict_on_batch(np.zeros((2, self.crop_size, self.crop_size, 3), np.float32))
         if self.fast_head is not None:
             self.fast_head.warm_up(self.sequence_length)
             return self
@@ -450,7 +450,7 @@ class StreamRecognizer:
                                      hand_held=[not seen[column]])
             centres, here, angles = located["centres"], located["present"], located["angles"]
             sides = box_sides(np.asarray([depth[side]]))
-            crop = crop_hands([rgb], centres, sides, angles, here, self.frame_height, self.image_size)[0]
+            crop = crop_hands([rgb], centres, sides, angles, here, self.frame_height, self.crop_size)[0]
             crops.append(crop)
             present.append(bool(here[0]) and bool(crop.any()))
             if here[0]:
