@@ -165,6 +165,7 @@ def command_messages(command: str, level: str | None = None):
 
 def main(argv=None) -> int:
     from stadnet_keras.commands.logs import quiet_logs
+    from stadnet_keras.failures import VideoFailure
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -186,6 +187,9 @@ def main(argv=None) -> int:
     with quiet_logs(level) as active, command_messages(name, active):
         try:
             return int(module.run(args) or 0)
+        except VideoFailure as failure:  # the input broke a rule (stadnet_keras.input_rules): it failed, exit 1
+            print(f"stadnet {name}: failed: {failure.reason}: {failure}", file=sys.stderr)
+            return 1
         except (ValueError, FileNotFoundError) as error:
             if active == "debug":
                 import traceback

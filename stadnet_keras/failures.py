@@ -38,10 +38,14 @@ FAILURE_COLUMNS = ("video", "label", "split", "reason", "message")
 FAILURE_REASONS = {
     "video_missing": "the video file is not there",
     "video_unreadable": "the video cannot be decoded (no container, no decodable frame)",
+    "video_truncated": "fewer frames decode than the container lists (a file cut short or damaged)",
+    "fps_implausible": "the video states no frame rate or one outside the plausible range",
     "too_short": "fewer decodable frames than the minimum (prepare --min-frames)",
     "pose_missing": "no pose file or OpenPose folder for the video",
     "pose_invalid": "the pose file cannot be read",
     "pose_too_short": "the pose has fewer frames than the video",
+    "pose_coordinates": "keypoints outside the frame and its margin, or mostly outside the frame",
+    "pose_confidence": "keypoint confidences outside [0, 1]",
     "unknown_label": "a label outside the known classes",
     "static_labels": "the per-frame static label file is missing or wrong",
     "no_person": "no person in any frame (an all-zero sample)",
@@ -52,8 +56,10 @@ FAILURE_REASONS = {
 FAILURES_FILE = "failures.csv"
 
 
-class VideoFailure(Exception):
+class VideoFailure(ValueError):
     """A video that cannot be processed, with a reason code from :data:`FAILURE_REASONS`.
+
+    A ``ValueError``: a command given one such video reports it on one line.
 
     Args:
         reason: the code.

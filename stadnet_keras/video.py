@@ -20,13 +20,62 @@ from stadnet_keras.io import publish, temporary_beside
 
 @dataclasses.dataclass(frozen=True)
 class VideoInfo:
-    """What OpenCV reports about a video file before decoding it."""
+    """What OpenCV reports about a video file before decoding it.
+
+    ``fps`` is the rate to use (a default where the source states none or an implausible
+    one); ``reported_fps`` the rate the container states, 0 where it states none
+    (:func:`container_frame_rate`).
+    """
 
     path: str
     fps: float
     width: int
     height: int
     frame_count: int
+    reported_fps: float | None = None
+
+
+def _avi_frame_rate(path) -> float | None:
+    """The frame rate an AVI file's header states (0.0: none), or ``None`` for a file that is not AVI.
+
+    FFmpeg (and so OpenCV) reads an AVI whose stream header (``strh`` rate / scale) and
+    main header (``avih`` microseconds per frame) both say 0 as 25 fps; the header itself
+    is read here so such a file is seen to state no rate.
+    """
+    import struct
+
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(1 << 16)
+    except OSError:
+        return None
+    if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"AVI ":
+        return None
+    stream = head.find(b"strh")
+    while stream >= 0 and head[stream + 8 : stream + 12] != b"vids":  # the first video stream's header
+        stream = head.find(b"strh", stream + 4)
+    if stream >= 0 and len(head) >= stream + 36:  # "strh", size, fccType, handler, flags, priority, language, initial
+        scale, rate = struct.unpack("<II", head[stream + 28 : stream + 36])
+        if scale > 0 and rate > 0:
+            return rate / scale
+    main = head.find(b"avih")
+    if main >= 0 and len(head) >= main + 12:
+        (microseconds,) = struct.unpack("<I", head[main + 8 : main + 12])
+        if microseconds > 0:
+            return 1e6 / microseconds
+    return 0.0
+
+
+def container_frame_rate(path, opencv_fps: float) -> float:
+    """The frame rate a video file states: OpenCV's, except for an AVI whose header states none (0.0).
+
+    Example:
+    >>> container_frame_rate("missing.mp4", 12.5)
+    12.5
+    """
+    header = _avi_frame_rate(path)
+    opencv_fps = float(opencv_fps) if np.isfinite(opencv_fps) else 0.0
+    return opencv_fps if header is None or header > 0 else 0.0
 
 
 def _cv2():
@@ -86,6 +135,7 @@ class VideoSource:
     Attributes:
         is_camera, name: whether it is a camera; ``"camera 0"`` or the file's path.
         fps, width, height: as OpenCV reports them (``fps``: ``default_fps`` when unknown).
+        reported_fps: the rate the source states (:func:`container_frame_rate`; 0.0: none).
         frame_count: the container's frame count (``None`` when it reports none, a camera).
 
     Example:
@@ -99,6 +149,7 @@ class VideoSource:
         cv2 = _cv2()
         self.capture, self.is_camera, self.name = open_capture(source, allow_camera)
         fps = float(self.capture.get(cv2.CAP_PROP_FPS) or 0.0)
+        self.reported_fps = fps if self.is_camera else container_frame_rate(self.name, fps)
         self.fps = fps if np.isfinite(fps) and 0 < fps <= 1000 else float(default_fps)
         self.width = int(self.capture.get(cv2.CAP_PROP_FRAME_WIDTH))
         self.height = int(self.capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
@@ -109,7 +160,7 @@ class VideoSource:
     def info(self) -> VideoInfo:
         """The :class:`VideoInfo` of the source (the frame count as the container reports it)."""
         return VideoInfo(path=self.name, fps=self.fps, width=self.width, height=self.height,
-                         frame_count=self._reported_count)
+                         frame_count=self._reported_count, reported_fps=self.reported_fps)
 
     def expected_frames(self, max_frames: int | None = None) -> int | None:
         """Frames :meth:`frames` will give: the frame count capped by ``max_frames`` (``None`` when unknown)."""
@@ -148,6 +199,18 @@ class VideoSource:
                 return
             count += 1
             yield frame
+
+    def count_frames(self) -> int:
+        """Read to the end, counting the frames that decode without converting them (``grab``).
+
+        Returns:
+            The frames decoded from the current position on (plus one already taken by
+            :meth:`first_frame`); the source is then at its end.
+        """
+        count = 1 if self._first is not None else 0
+        while self.capture.grab():
+            count += 1
+        return count
 
     def close(self) -> None:
         """Release the capture (idempotent)."""

@@ -48,3 +48,22 @@ def make_tiny_run(root, class_names=CLASS_NAMES, size=SIZE, embedding_dim=EMBEDD
     depth = tiny_depth_estimators()
     depth_dir = depth.save(root / "depth")
     return {"run": run.path, "depth_dir": depth_dir, "depth": depth, "detector": detector, "head": head}
+
+
+def make_tiny_stream_run(root, name="clip"):
+    """:func:`make_tiny_run` with a stand-in detector (one convolution: the stream's bookkeeping does not depend on
+    Inception) and a synthetic stream of one gesture written as ``root/NAME.avi`` with its OpenPose JSON; returns the
+    run's dict plus ``stream`` and the written ``video``, ``pose_dir``, ``truth``."""
+    import stadnet_keras.models.static_detector as static_detector
+    from stadnet_keras.data.synthetic_stream import make_synthetic_stream
+    from tests.inference.test_pipelined import tiny_detector
+
+    original = static_detector.build_static_detector
+    static_detector.build_static_detector = lambda crop_size, weights, embedding_dim: tiny_detector(crop_size,
+                                                                                                  embedding_dim)
+    try:
+        run = make_tiny_run(root)
+    finally:
+        static_detector.build_static_detector = original
+    stream = make_synthetic_stream(clips=1, seed=8, rest_frames=(12, 12), min_frames=22, max_frames=22)
+    return {**run, "stream": stream, **stream.write(root, name)}

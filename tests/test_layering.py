@@ -4,7 +4,7 @@ Every ``import`` and ``from ... import`` in ``stadnet_keras/`` is parsed (functi
 imports included, relative imports resolved).  Stages, lowest first:
 
     io, locks, video, config, metrics, figures, exports, batching, failures, meters, parameters,
-    progress, registry, workers  ->  pose  ->  depth, hands, spotting, render  ->  clip  ->  data
+    progress, registry, workers  ->  pose  ->  depth, hands, spotting, render  ->  clip, input_rules  ->  data
     ->  models  ->  training  ->  evaluation, inference  ->  commands, cli, pipeline
 
 A module may import its own stage, a lower stage, or the package root (its
@@ -26,7 +26,7 @@ STAGES = [
      "progress", "registry", "workers"},
     {"pose"},
     {"depth", "hands", "spotting", "render"},
-    {"clip"},
+    {"clip", "input_rules"},
     {"data"},
     {"models"},
     {"training"},

@@ -50,6 +50,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_pose_format_option(parser)
     parser.add_argument("--render", default=None, help="write an overlay video (.webm plays in browsers; .mp4/.avi) or one .png frame")
     parser.add_argument("--top-k", type=int, default=5, help="dynamic gestures listed (default 5)")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="the videos' frame rate, replacing the one they state (default: theirs, which must lie in 1-240)")
     parser.add_argument("--backend", default=None,
                         help="pose backend when --pose-dir is not given (default: prepare.backend, mediapipe)")
     parser.add_argument("--depth-weights", default=None,
@@ -108,9 +110,11 @@ def is_batch(args) -> bool:
 def load_recognizer(args, config):
     """The :class:`~stadnet_keras.inference.offline.Recognizer` of ``--run`` with the backend, depth and person options."""
     from stadnet_keras.inference import Recognizer
+    from stadnet_keras.input_rules import InputRules
 
+    rules = InputRules(min_frames=config.prepare.min_frames, fps=args.fps)  # prepare's input rules
     recognizer = Recognizer.from_run(args.run, backend=given_or(args.backend, config.prepare.backend),
-                                     depth_estimators=depth_estimators(args, config), person=args.person)
+                                     depth_estimators=depth_estimators(args, config), person=args.person, rules=rules)
     check_run_crop_size(args, config, recognizer.crop_size, args.run)
     return recognizer
 

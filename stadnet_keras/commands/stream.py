@@ -43,6 +43,13 @@ Holistic: OpenPose JSON per frame (real OpenPose or ``stadnet extract-pose``), M
 COCO-WholeBody JSON, MediaPipe landmark JSON or a ``.pose`` file (``--pose-format``,
 detected by default; :mod:`stadnet_keras.pose.formats`).
 
+A video file and a ``--pose-dir`` pose pass ``prepare``'s input rules
+(:mod:`stadnet_keras.input_rules`) before any model loads: the file is read through once
+(frame rate, truncation, too few frames; ``--fps`` replaces the stated rate), the pose's
+coordinates, confidences and that someone is there are checked; a broken rule ends the
+command with ``stadnet stream: failed: <code>: ...`` and exit 1. A stretch without a
+person gives no gesture event.
+
 Spotting frame counts (``--start-frames``, ``--stop-frames``, ``--min-length``,
 ``--max-length``) and the smoothing are given for 10 fps; unless set on the command line
 they are scaled to the source's frame rate (:func:`stadnet_keras.inference.live.scale_spotting`).
@@ -99,7 +106,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_pose_format_option(parser)
     parser.add_argument("--backend", default=None,
                         help="pose backend when --pose-dir is not given (default: prepare.backend, mediapipe)")
-    parser.add_argument("--fps", type=float, default=None, help="frame rate (default: the source's; 30 for a camera that reports none)")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="frame rate, replacing the source's (default: the source's, which must lie in 1-240 for a "
+                             "file; 30 for a camera that reports none)")
     parser.add_argument("--max-frames", type=int, default=None, help="stop after this many frames")
     parser.add_argument("--top-k", type=int, default=3, help="dynamic gestures listed per event (default 3)")
     parser.add_argument("--depth-weights", default=None,
@@ -151,15 +160,16 @@ def _check_pipeline_options(args, is_camera: bool) -> bool:
     return drop_policy(args.drop, is_camera)
 
 
-def _keypoints(args, fps: float, width: int, height: int):
-    """The per-frame keypoints of ``--pose-dir`` (None without it: a pose backend runs)."""
+def _keypoints(args, fps: float, width: int, height: int, rules):
+    """The per-frame keypoints of ``--pose-dir``, checked by the input ``rules`` (None without it: a pose backend runs)."""
     from stadnet_keras.inference.stream_outputs import pose_file_keypoints
 
     if not args.pose_dir:
         return None
     if not Path(args.pose_dir).exists():
         raise ValueError(f"{args.pose_dir}: --pose-dir must be this video's pose (a folder or a file). Received: no such path")
-    return pose_file_keypoints(args.pose_dir, fps, width, height, args.pose_format, args.person)
+    keypoints = pose_file_keypoints(args.pose_dir, fps, width, height, args.pose_format, args.person)
+    return rules.check_keypoint_frames(keypoints, args.source, width, height, source=args.pose_dir)
 
 
 def _preview(show: bool):
@@ -181,6 +191,7 @@ def run(args) -> int:
     from stadnet_keras.inference.live import StreamRecognizer
     from stadnet_keras.inference.pipelined import PipelinedStream
     from stadnet_keras.inference.stream_outputs import StreamOutputs
+    from stadnet_keras.input_rules import InputRules
     from stadnet_keras.pose.backends import get_backend
     from stadnet_keras.progress import FrameCounter
     from stadnet_keras.video import VideoSource
@@ -196,11 +207,10 @@ def run(args) -> int:
     finished = interrupted = False
     try:
         drop = _check_pipeline_options(args, source.is_camera)
-        if args.fps is not None and not args.fps > 0:
-            raise ValueError(f"--fps must be positive. Received: {args.fps}")
-        fps = source.fps if args.fps is None else float(args.fps)
+        rules = InputRules(min_frames=config.prepare.min_frames, fps=args.fps)  # prepare's input rules
+        fps = rules.source_rate(source)  # a file is read through once first: its rate, frame count, truncation
         height, width = source.first_frame().shape[:2]
-        keypoints = _keypoints(args, fps, width, height)
+        keypoints = _keypoints(args, fps, width, height, rules)
         preview = _preview(args.show)
         spotting = spotting_from_args(args, fps)
         # pipelined: the pose backend is built inside the pose thread, not by the recognizer

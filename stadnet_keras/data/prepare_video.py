@@ -2,13 +2,15 @@
 
 Per video (paper §6):
 
-1. decode the video (``video_missing``, ``video_unreadable``, ``too_short`` below
-   ``min_frames`` = 5 frames);
+1. decode the video under the input rules that ``predict`` and ``stream`` apply too
+   (:mod:`stadnet_keras.input_rules`: ``video_missing``, ``video_unreadable``,
+   ``fps_implausible``, ``video_truncated``, ``too_short`` below ``min_frames`` = 5 frames);
 2. pose: OpenPose JSON from ``pose_root`` (``<pose root>/<video path without
    suffix>/*_keypoints.json``) or the record's ``pose_dir`` (manifest column), else the
    MediaPipe Holistic backend on the frames (``pose_missing``, ``pose_invalid``,
    ``pose_too_short`` when the JSON folder has fewer frames than the video; extra JSON
-   frames are cut); ``no_person`` when nobody is found in any frame (unless ``keep_empty``);
+   frames are cut), checked by the same rules (``pose_confidence``, ``pose_coordinates``,
+   ``no_person`` when nobody is found in any frame, unless ``keep_empty``);
 3. ``clip.video_features``: skeleton filter, reference frame, depth estimators,
    ``x_dyn`` (129-d) and both oriented ``S × S`` hand crops;
 4. optional per-frame static labels (``static_labels``: ``<root>/<video without
@@ -71,13 +73,6 @@ def video_fingerprint(path) -> np.ndarray:
     return np.array([status.st_size, status.st_mtime_ns], np.int64)
 
 
-def has_person(sequence) -> bool:
-    """Whether any keypoint of ``sequence`` (body or hands) is found in any frame."""
-    fields = ("body", "hand_left", "hand_right", "pose_hand_left", "pose_hand_right")
-    return any(getattr(sequence, name, None) is not None and bool((np.asarray(getattr(sequence, name))[..., 2] > 0).any())
-               for name in fields)
-
-
 class VideoProcessor:
     """Turns one :class:`VideoRecord` into padded per-video arrays (one per process).
 
@@ -90,10 +85,13 @@ class VideoProcessor:
     """
 
     def __init__(self, config, depth_estimators=None, keep_empty: bool = False):
+        from stadnet_keras.input_rules import InputRules
+
         self.config = config
         self._depth = depth_estimators
         self._backend = None
         self.keep_empty = bool(keep_empty)
+        self.rules = InputRules(min_frames=config.min_frames, keep_empty=self.keep_empty)
 
     @property
     def depth(self):
@@ -141,24 +139,15 @@ class VideoProcessor:
         """Padded arrays of one video, or :class:`VideoFailure`."""
         from stadnet_keras.data.sequences import pad_or_trim
         from stadnet_keras.clip import video_features
-        from stadnet_keras.video import read_video
 
         config = self.config
         path = record.path
         if not path.is_file():
             raise VideoFailure("video_missing", f"{path}: video file not found")
         fingerprint = video_fingerprint(path)  # before reading: a file replaced meanwhile is redone next run
-        try:
-            frames, info = read_video(path, min_frames=1)
-        except ValueError as error:
-            raise VideoFailure("video_unreadable", str(error))
+        frames, info = self.rules.read_video(path)
         count = frames.shape[0]
-        if count < config.min_frames:
-            raise VideoFailure("too_short", f"{path}: {count} decodable frames, fewer than {config.min_frames}")
-        sequence = self.pose(record, frames, info.fps)
-        if not self.keep_empty and not has_person(sequence):
-            raise VideoFailure("no_person", f"{path}: no person found in any of {count} frames "
-                                            "(an all-zero sample; --keep-empty keeps such videos)")
+        sequence = self.rules.check_pose(self.pose(record, frames, info.fps), path, frames.shape[2], frames.shape[1])
         static = _static_label_arrays(config, record, count) if config.static_labels else None
         features = video_features(frames, sequence, self.depth, size=config.crop_size, layout=config.layout,
                                   filter_kwargs=config.filter or None)
@@ -224,5 +213,5 @@ def work_in_worker(record: VideoRecord, parts: str) -> dict | None:
     return run_one(_WORKER, record, Path(parts))
 
 
-__all__ = ["VideoProcessor", "has_person", "make_processor", "process_record", "run_one", "setup_worker",
+__all__ = ["VideoProcessor", "make_processor", "process_record", "run_one", "setup_worker",
            "video_fingerprint", "work_in_worker"]

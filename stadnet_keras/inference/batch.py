@@ -37,6 +37,7 @@ import numpy as np
 
 from stadnet_keras.batching import pad_rows
 from stadnet_keras.data.records import VIDEO_SUFFIXES
+from stadnet_keras.failures import VideoFailure, failure_of
 
 STATUSES = ("ok", "failed")
 #: longest ``error`` kept on a failed line (characters)
@@ -166,14 +167,17 @@ def labels_from_manifest(items: list[BatchItem], manifest) -> list[BatchItem]:
 
 # --------------------------------------------------------------------------- output file
 def one_line(error: BaseException) -> str:
-    """A failure's reason on one line: ``"ValueError: clip.avi: ..."``, at most :data:`ERROR_LENGTH` characters."""
-    text = " ".join(f"{type(error).__name__}: {error}".split())
+    """A failure's reason on one line, at most :data:`ERROR_LENGTH` characters: ``"ValueError: clip.avi: ..."``,
+    or for a video that breaks an input rule its code: ``"no_person: clip.avi: ..."``."""
+    name = error.reason if isinstance(error, VideoFailure) else type(error).__name__
+    text = " ".join(f"{name}: {error}".split())
     return text if len(text) <= ERROR_LENGTH else text[: ERROR_LENGTH - 3] + "..."
 
 
-def failed_line(item: BatchItem, reason: str) -> dict:
-    """The JSON line of a video that could not be recognised."""
-    line = {"video": item.video, "status": "failed", "error": reason}
+def failed_line(item: BatchItem, error: BaseException) -> dict:
+    """The JSON line of a video that could not be recognised: ``error`` (:func:`one_line`) and ``reason``, a code of
+    :data:`~stadnet_keras.failures.FAILURE_REASONS` (``error`` for anything but a :class:`VideoFailure`)."""
+    line = {"video": item.video, "status": "failed", "reason": failure_of(error)["reason"], "error": one_line(error)}
     if item.label is not None:
         line["true_label"] = item.label
     return line
@@ -350,18 +354,19 @@ class BatchPredictor:
     def features(self, item: BatchItem):
         """The clip's :class:`~stadnet_keras.clip.VideoFeatures` (raises on a bad video)."""
         if item.pose_missing is not None:
-            raise ValueError(f"{item.pose_missing}: no pose for this video there (a folder, .json or .pose). "
-                             "Received: a path that does not exist")
+            raise VideoFailure("pose_missing", f"{item.pose_missing}: no pose for this video there (a folder, .json or "
+                                               ".pose). Received: a path that does not exist")
         if not Path(item.video).is_file():
-            raise ValueError(f"{item.video}: video file not found. Received: a path that does not exist")
+            raise VideoFailure("video_missing", f"{item.video}: video file not found. Received: a path that does not exist")
         backend = None if item.pose is not None else self.pose_backend()
         return self.recognizer.features(item.video, pose_dir=item.pose, pose_format=self.pose_format, backend=backend)
 
     def predict(self, items: Iterable[BatchItem]) -> Iterator[dict]:
         """One JSON line per item (see the README's table), yielded batch by batch in the items' order.
 
-        A video that fails (unreadable file, no pose, no frames, ...) gives a ``failed`` line
-        with the reason; the others are not affected.
+        A video that fails (unreadable file, no pose, no frames, an input rule of
+        :mod:`stadnet_keras.input_rules`, ...) gives a ``failed`` line with the reason; the
+        others are not affected.
         """
         if isinstance(items, Sequence):
             self.rows = max(1, min(self.video_batch, len(items)))
@@ -372,7 +377,7 @@ class BatchPredictor:
             try:
                 features = self.features(item)
             except Exception as error:  # noqa: BLE001 - one bad video must not stop the batch
-                lines.append(failed_line(item, one_line(error)))
+                lines.append(failed_line(item, error))
             else:
                 pending.append((item, features, 1000.0 * (time.perf_counter() - started)))
                 lines.append(None)  # filled in when its batch runs
@@ -408,7 +413,7 @@ class BatchPredictor:
                          for row, (_, features, _) in enumerate(pending)]
         except Exception as error:  # noqa: BLE001 - find the video(s) that break the batch
             if len(pending) == 1:
-                return [failed_line(pending[0][0], one_line(error))]
+                return [failed_line(pending[0][0], error)]
             return [line for one in pending for line in self.predict_features([one])]
         model_ms = 1000.0 * (time.perf_counter() - started) / len(pending)
         lines = []

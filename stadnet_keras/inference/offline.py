@@ -27,6 +27,7 @@ import numpy as np
 from stadnet_keras.data.sequences import pad_or_trim, sequence_window
 from stadnet_keras.clip import video_features
 from stadnet_keras.inference.results import static_entry, top_k_entries
+from stadnet_keras.input_rules import InputRules
 from stadnet_keras.parameters import SEQUENCE_LENGTH
 from stadnet_keras.pose.keypoints import PoseSequence
 from stadnet_keras.pose.person import DEFAULT_PERSON, check_person
@@ -112,6 +113,8 @@ class Recognizer:
             ``"left"``, ``"right"`` or the rank from the image's left, the same for the
             person-locked pose backend and every pose file format; ``None`` = full-frame
             MediaPipe without a choice (``"center"`` for pose files).
+        rules: the input rules a clip must pass (:class:`stadnet_keras.input_rules.InputRules`;
+            the defaults of ``prepare``).
 
     Example:
     >>> recognizer = Recognizer.from_run("runs/demo/train")              # doctest: +SKIP
@@ -121,8 +124,9 @@ class Recognizer:
     """
 
     def __init__(self, model, class_names, static_class_names, depth_estimators=None, backend="mediapipe",
-                 layout="paper", static_detector=None, filter_kwargs=None, person=DEFAULT_PERSON):
+                 layout="paper", static_detector=None, filter_kwargs=None, person=DEFAULT_PERSON, rules=None):
         self.model = model
+        self.rules = InputRules() if rules is None else rules
         self.class_names = list(class_names)
         self.static_class_names = tuple(static_class_names)
         if depth_estimators is None:
@@ -140,8 +144,9 @@ class Recognizer:
         self.crop_size = int(shape[2])
 
     @classmethod
-    def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person=DEFAULT_PERSON) -> "Recognizer":
-        """A recognizer from a training run directory (full model rebuilt from the head); ``person`` as above."""
+    def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person=DEFAULT_PERSON,
+                 rules=None) -> "Recognizer":
+        """A recognizer from a training run directory (full model rebuilt from the head); ``person``, ``rules`` as above."""
         artifacts = load_run(run_dir)
         return cls(
             full_model_from_run(artifacts),
@@ -152,6 +157,7 @@ class Recognizer:
             layout=artifacts.layout,
             static_detector=artifacts.static_detector,
             person=person,
+            rules=rules,
         )
 
     # ------------------------------------------------------------------ pose + features
@@ -175,10 +181,13 @@ class Recognizer:
             return backend.extract_video(video)
 
     def features(self, video, pose_dir=None, pose_format: str = "auto", backend=None):
-        """:class:`stadnet_keras.clip.VideoFeatures` of a clip, at the model's crop size (``backend`` as in :meth:`pose`)."""
+        """:class:`stadnet_keras.clip.VideoFeatures` of a clip, at the model's crop size (``backend`` as in :meth:`pose`);
+        a clip that breaks an input rule raises :class:`~stadnet_keras.failures.VideoFailure`."""
+        info = self.rules.probe_video(video)
         sequence = self.pose(video, pose_dir, pose_format, backend=backend)
         if len(sequence) == 0:
             raise ValueError(f"{video}: no frames with pose. Received: an empty pose sequence")
+        sequence = self.rules.check_pose(sequence.replace(fps=info.fps), video, info.width, info.height)
         return video_features(video, sequence, self.depth_estimators, size=self.crop_size,
                               layout=self.layout, filter_kwargs=self.filter_kwargs)
 

@@ -14,21 +14,9 @@ TIMING_KEYS = {"processing_ms", "delay_ms", "wall_delay_ms"}
 def small_run(tmp_path_factory):
     """A run directory with a stand-in detector (one convolution) and a synthetic clip with its pose."""
     pytest.importorskip("keras")
-    import stadnet_keras.models.static_detector as static_detector
-    from stadnet_keras.data.synthetic_stream import make_synthetic_stream
-    from tests.inference.test_pipelined import tiny_detector
-    from tests.run_helpers import make_tiny_run
+    from tests.run_helpers import make_tiny_stream_run
 
-    root = tmp_path_factory.mktemp("stream_command")
-    original = static_detector.build_static_detector
-    static_detector.build_static_detector = lambda crop_size, weights, embedding_dim: tiny_detector(crop_size,
-                                                                                                  embedding_dim)
-    try:
-        run = make_tiny_run(root)
-    finally:
-        static_detector.build_static_detector = original
-    stream = make_synthetic_stream(clips=1, seed=8, rest_frames=(12, 12), min_frames=22, max_frames=22)
-    return {**run, "stream": stream, **stream.write(root, "clip")}
+    return make_tiny_stream_run(tmp_path_factory.mktemp("stream_command"))
 
 
 def _stream_command(small_run, path, *options):

@@ -83,7 +83,7 @@ def _openpose_folder(folder, bad_document):
     return folder
 
 
-def _tiny_video(path, frames=3):
+def _tiny_video(path, frames=5):  # the fewest frames the input rules let through (stadnet_keras.input_rules)
     import cv2
 
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (32, 32))

@@ -95,7 +95,7 @@ def test_stream_refuses_a_pose_folder_with_a_stray_file_in_one_line(tmp_path, ca
 
     video = tmp_path / "clip.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (32, 32))
-    for _ in range(3):
+    for _ in range(5):  # the fewest frames the input rules let through (stadnet_keras.input_rules)
         writer.write(np.zeros((32, 32, 3), np.uint8))
     writer.release()
     folder = _folder(tmp_path / "pose", list(range(12)) + [2_000_000])
