@@ -4,7 +4,9 @@
   work folder (``OUT.parts/config.json``), in every part and in ``OUT``'s ``config``
   attribute; a rerun, a part or an earlier output is reused only with equal settings.
 - :func:`source_provenance`: ``dataset`` / ``synthetic`` / ``split_scheme`` of the file,
-  from the data-source description.
+  from the data-source description; :func:`split_scheme` names how its splits were made,
+  :func:`file_split_scheme` reads it back from a file (also one written before drawn
+  splits were named).
 - :func:`output_attributes`: the attributes of the features (or ``--embed``: embeddings)
   file of a run.
 
@@ -17,7 +19,15 @@ Example:
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
+
+#: what :func:`stadnet_keras.data.records.assign_splits` reported -> the scheme's name (``{seed}``: its seed)
+_DRAWN_SPLITS = (
+    ("per class, a seeded fraction", "per-class seed {seed}"),
+    ("by subject", "by-subject seed {seed}"),
+    ("no hold-out", "train-only"),
+)
 
 
 def preparation_settings(config) -> dict:
@@ -49,6 +59,59 @@ def preparation_settings(config) -> dict:
     return settings
 
 
+def split_scheme(source: dict) -> str:
+    """How the splits of a data source were made, as the files name it (their ``split_scheme``).
+
+    - ``paper``: the paper's random re-split (``--split paper``, IsoGD or own data);
+    - ``official``: the splits the source lists (IsoGD's lists, a manifest's ``split``
+      column, ``ROOT/<split>/<label>/`` folders);
+    - for own data without splits, those :func:`~stadnet_keras.data.records.assign_splits`
+      drew: ``per-class seed N`` (a seeded fraction of each class's clips), ``by-subject
+      seed N`` (whole subjects held out), ``train-only`` (``--split-by none``).
+
+    Args:
+        source: the data-source description (``kind``, ``split``, and for own data
+            ``splits``, the line :func:`~stadnet_keras.data.manifest.load_custom_records`
+            reported).
+
+    Example:
+    >>> split_scheme({"kind": "folder", "split": "official",
+    ...               "splits": "per class, a seeded fraction of the clips (seed 7): valid 0.15, test 0.15"})
+    'per-class seed 7'
+    >>> split_scheme({"kind": "isogd", "split": "paper"}), split_scheme({})
+    ('paper', 'official')
+    """
+    split = str(source.get("split") or "official")
+    drawn = str(source.get("splits") or "")
+    if split != "official" or source.get("kind") not in ("folder", "manifest"):
+        return split
+    seed = re.search(r"\(seed (-?\d+)\)", drawn)
+    for start, name in _DRAWN_SPLITS:
+        if drawn.startswith(start):
+            return name.format(seed=seed.group(1) if seed else "?")
+    return split
+
+
+def file_split_scheme(attrs: dict) -> str:
+    """The split scheme of a features or embeddings file from its decoded attributes.
+
+    Its ``split_scheme``, except in a file written before drawn splits were named: such a
+    file says ``official`` for own data whose splits ``prepare`` drew; the source
+    description it records (its ``config`` attribute) names them (:func:`split_scheme`).
+    """
+    recorded = str(attrs.get("split_scheme") or "official")
+    config = attrs.get("config")
+    if isinstance(config, str):
+        try:
+            config = json.loads(config)
+        except ValueError:
+            config = None
+    source = config.get("source") if isinstance(config, dict) else None
+    if recorded == "official" and isinstance(source, dict):
+        return split_scheme(source)
+    return recorded
+
+
 def source_provenance(source: dict) -> dict:
     """The provenance attributes of a features file, from its data-source description.
 
@@ -60,8 +123,9 @@ def source_provenance(source: dict) -> dict:
     - ``synthetic``: ``source["synthetic"]`` when given, else whether the source folder
       (``root``, or the manifest's folder) holds the ``synth.json`` that ``stadnet
       synth`` writes beside the set it generates;
-    - ``split_scheme``: ``source["split"]`` (``official``: the splits as the source lists
-      them, ``paper``: the paper's random re-split), ``official`` when absent.
+    - ``split_scheme``: how the splits were made (:func:`split_scheme`): ``official``
+      (as the source lists them; also when not stated), ``paper``, or the drawn splits of
+      own data (``per-class seed 7``, ...).
 
     Args:
         source: the ``description`` given to :func:`~stadnet_keras.data.prepare.prepare_dataset`
@@ -77,7 +141,7 @@ def source_provenance(source: dict) -> dict:
     if synthetic is None:
         folder = source.get("root") or (Path(str(source["path"])).parent if source.get("path") else None)
         synthetic = folder is not None and (Path(str(folder)) / "synth.json").is_file()
-    return {"dataset": str(dataset), "synthetic": bool(synthetic), "split_scheme": str(source.get("split") or "official")}
+    return {"dataset": str(dataset), "synthetic": bool(synthetic), "split_scheme": split_scheme(source)}
 
 
 def output_attributes(config, class_names, description: dict, shard=None) -> dict:
@@ -102,4 +166,4 @@ def output_attributes(config, class_names, description: dict, shard=None) -> dic
     return attrs
 
 
-__all__ = ["output_attributes", "preparation_settings", "source_provenance"]
+__all__ = ["file_split_scheme", "output_attributes", "preparation_settings", "source_provenance", "split_scheme"]

@@ -3,7 +3,9 @@
 :func:`evaluate_run` loads the run's head model, predicts the dynamic gesture of every
 video of one split of an embeddings HDF5 file, and writes into ``OUT``:
 
-- ``metrics.json``: scalar metrics, top-1 per split, timings, devices, provenance;
+- ``metrics.json``: scalar metrics, top-1 per split, timings, devices, provenance, and
+  ``learning``: whether the head is at chance on the split or from the run's first epochs
+  (:mod:`stadnet_keras.training.learning_check`; also a warning and a note in ``results.md``);
 - ``per_class.csv``: support, accuracy and most confused class of every class;
 - ``classification_report.json``: precision, recall, F1 and support per class
   (scikit-learn's ``classification_report``);
@@ -26,15 +28,20 @@ from __future__ import annotations
 import csv
 import io
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from stadnet_keras import figures, metrics as metrics_lib
 from stadnet_keras.data.hdf5 import SampleFile
+from stadnet_keras.data.provenance import file_split_scheme
 from stadnet_keras.evaluation import tables, timing as timing_lib
 from stadnet_keras.io import atomic_write_text
+from stadnet_keras.training.learning_check import check_learning, model_epoch
 from stadnet_keras.training.run_directory import RunDirectory
+
+logger = logging.getLogger(__name__)
 
 #: Output name of the dynamic gesture probabilities.
 DYNAMIC_OUTPUT = "dynamic_gesture"
@@ -75,8 +82,8 @@ def embeddings_provenance(paths) -> dict:
     """
     found = []
     for path in paths:
-        with SampleFile(path, kind="embeddings") as data:
-            found.append(data.provenance())
+        with SampleFile(path, kind="embeddings") as data:  # the split scheme really used, also in an older file
+            found.append({**data.provenance(), "split_scheme": file_split_scheme(data.attrs)})
     for path, other in zip(paths[1:], found[1:]):
         for key in ("dataset", "synthetic", "split_scheme"):
             if other[key] != found[0][key]:
@@ -365,6 +372,12 @@ def evaluate_run(
     notes.append(f"evaluated on: {device}")
     if not history_rows:
         notes.append("no training history (`history.csv`) in the run directory: no training-curve figure")
+    learning = check_learning(summary["top1_accuracy"], labels[labelled], num_classes, *model_epoch(run, model_path),
+                              split=split)
+    warning = learning.warning(model_path.name)
+    if warning:
+        logger.warning(warning)
+        notes.append(f"**{warning}**")
     if summary["num_classes_present"] < num_classes:
         notes.append(
             f"{num_classes - summary['num_classes_present']} of {num_classes} classes have no video in the "
@@ -377,6 +390,7 @@ def evaluate_run(
         "top1_by_split": top1_by_split,
         "dataset": kind,
         "split_scheme": split_scheme,
+        "learning": learning.to_json(),
         "synthetic": synthetic,
         "provenance": origin,
         "run_dir": str(run_dir),

@@ -9,7 +9,8 @@ order in which a model is looked for are stated here and nowhere else.
 RUN/
   config.yaml              the resolved StaDNetConfig of the run
   run.json                 provenance: seed, package version, git commit, start time,
-                           command, strategy, replicas, resumptions
+                           command, strategy, replicas, resumptions; `learning`: the
+                           exported head against chance and the first epochs
   class_names.json         dynamic class names, index = 0-based label
   data.json                the data the run used: embeddings files, static_detector
                            (absolute path of the detector given to the run), layout,
@@ -627,6 +628,13 @@ class RunDirectory:
                     "command": command, "strategy": strategy, "replicas": int(replicas), "resumed": []}
         atomic_write_json(path, info)
         return info
+
+    def record_learning(self, check: dict) -> Path:
+        """Put the check of the exported head (:mod:`stadnet_keras.training.learning_check`) in `run.json` as `learning`."""
+        path = self.file(self.RUN_INFO)
+        info = read_json(path, "run.json") if path.is_file() else {}
+        info["learning"] = check
+        return atomic_write_json(path, info)
 
     def write_class_names(self, names) -> Path:
         """`class_names.json`."""

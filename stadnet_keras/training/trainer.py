@@ -34,7 +34,9 @@ the contract its readers (evaluate, predict, stream, notebooks, benchmarks) shar
 - `state.json`: a copy of the committed state, `finished` at the end;
 - the hidden temporary files a killed run left are removed when the next `train` on the
   run starts (`RunDirectory.clean_temporary`);
-- `head.keras`: the final head; `static_detector.keras` when `data.static_detector` is set.
+- `head.keras`: the final head; `static_detector.keras` when `data.static_detector` is set;
+  `run.json`'s `learning`: whether that head is at chance or from the first epochs
+  (:mod:`stadnet_keras.training.learning_check`), also a warning.
 
 Distribution: `training.strategy` `default`, `mirrored` (`tf.distribute.MirroredStrategy`,
 all local GPUs, also runs on one CPU) or `multi_worker`
@@ -48,6 +50,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import logging
 import os
 import sys
 import time
@@ -74,6 +77,8 @@ from stadnet_keras.training.progress import PhaseHeadings, keras_verbosity
 from stadnet_keras.training.random_state import capture_random_state, restore_random_state
 from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, load_keras, read_history
 from stadnet_keras.training.strategy import is_chief, make_strategy
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "capture_random_state", "is_chief", "load_training_data",
            "make_dataset", "make_strategy", "read_history", "restore_random_state", "schedule_for", "train"]
@@ -112,6 +117,7 @@ class TrainingData:
     pretrain_train: list = field(default_factory=list)
     pretrain_valid: list = field(default_factory=list)
     attributes: dict = field(default_factory=dict)
+    valid_labels: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     @property
     def num_classes(self) -> int:
@@ -207,6 +213,7 @@ def load_training_data(config: StaDNetConfig, files) -> TrainingData:
         valid=valid,
         valid_source=valid_source,
         attributes=first_attrs,
+        valid_labels=np.concatenate([labels[np.asarray(indices, np.int64)] for labels, indices in zip(labels_per_file, valid)]),
     )
     pretrain = training.pretrain
     if pretrain.enabled and pretrain.epochs > 0 and not training.init_from:
@@ -480,7 +487,10 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
     Returns:
         dict with `run_dir`, `epoch` (epochs completed), `history` (rows of
         `history.csv`), `boundaries` (`(phase, start, end)` of the stages run by this
-        call), `finished`, `best` (best monitored value) and `model` (the trained head).
+        call), `finished`, `best` (best monitored value), `model` (the trained head) and
+        `learning` (the :class:`~stadnet_keras.training.learning_check.LearningCheck` of the
+        exported head, recorded in `run.json`; a warning when it is at chance or from the
+        first epochs).
 
     Example:
     ```python
@@ -628,12 +638,15 @@ def _train(config: StaDNetConfig, run: RunDirectory, resume: bool, callbacks, co
 
     state["epoch"] = max(completed, int(state.get("epoch", 0)))
     state["finished"] = bool(finished and completed >= (bounds[-1][2] if bounds else 0))
+    learning = None
     if chief:
-        if config.training.checkpoint.export == "best" and run.file(RunDirectory.BEST).exists():
+        exported_best = config.training.checkpoint.export == "best" and run.file(RunDirectory.BEST).exists()
+        if exported_best:
             run.export_head()
         else:
             run.export_head(model)
         run.write_state(state)
+        learning = _check_exported_head(run, state, data, bounds, exported_best, completed)
     return {
         "run_dir": run_dir,
         "epoch": completed,
@@ -642,4 +655,23 @@ def _train(config: StaDNetConfig, run: RunDirectory, resume: bool, callbacks, co
         "finished": state["finished"],
         "best": state.get("best"),
         "model": model,
+        "learning": learning,
     }
+
+
+def _check_exported_head(run: RunDirectory, state: dict, data: TrainingData, bounds, exported_best: bool,
+                         completed: int):
+    """Check the exported head against chance and the first epochs; record it in `run.json`, warn when it fails."""
+    from stadnet_keras.training.learning_check import check_learning, schedule_epochs
+
+    epoch = state.get("best_epoch") if exported_best else completed - 1
+    rows = {int(row["epoch"]): row for row in run.history()}
+    accuracy = rows.get(epoch, {}).get("val_accuracy") if epoch is not None else None
+    first_epoch, epochs = schedule_epochs(bounds)
+    check = check_learning(accuracy, data.valid_labels, data.num_classes, epoch=epoch, first_epoch=first_epoch,
+                           epochs=epochs, split="validation")
+    run.record_learning(check.to_json())
+    message = check.warning(RunDirectory.HEAD)
+    if message:
+        logger.warning(message)
+    return check

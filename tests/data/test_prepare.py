@@ -342,6 +342,7 @@ def test_cli_sources_classes_and_selection(synth_set, tmp_path):
     records, names, description = load_records(parser.parse_args(["--folder", str(folder), "--out", str(tmp_path / "f.h5")]))
     assert len(records) == 3 and (tmp_path / "f.manifest.csv").is_file()
     assert description["manifest"] == str(tmp_path / "f.manifest.csv")
+    assert source_provenance(description)["split_scheme"] == "per-class seed 7"  # drawn, not the source's own
     with pytest.raises(ValueError, match="data source"):
         load_records(parser.parse_args(["--out", "f.h5"]))
     # --workers: a count or auto; --keep-parts

@@ -293,6 +293,29 @@ def test_the_provenance_attributes_decide_table_split_and_note(fake_run, tmp_pat
         evaluate.evaluate_run(run_dir, embeddings=[embeddings, praxis], out=tmp_path / "mixed", timing_repeats=0)
 
 
+def test_the_split_really_used_is_named_also_for_a_file_written_before_it_was(fake_run, tmp_path):
+    """A folder of own clips whose splits prepare drew per class: not ``official``, in metrics.json and results.md."""
+    from stadnet_keras.data.provenance import source_provenance
+    from stadnet_keras.data.records import VideoRecord, assign_splits
+
+    run_dir, _, model = fake_run
+    arrays, labels = _embeddings_arrays(model, np.random.default_rng(0))
+    _, drawn = assign_splits([VideoRecord(f"{label}/{index}.mp4", label=label) for label in range(3) for index in range(6)],
+                             "clip", (0.15, 0.15), seed=7)
+    source = {"kind": "folder", "root": "/clips", "manifest": "/out/features.manifest.csv", "splits": drawn,
+              "split": "official"}
+    origin = {**source_provenance(source), "dataset": "custom", "synthetic": False}
+    assert origin["split_scheme"] == "per-class seed 7"
+    for name, scheme in (("now", origin["split_scheme"]), ("before", "official")):  # "before": as files were written
+        embeddings = write_embeddings(tmp_path / f"{name}.h5", arrays, labels, **{**origin, "split_scheme": scheme},
+                                      config={"source": source})
+        report = evaluate.evaluate_run(run_dir, embeddings=embeddings, out=tmp_path / name, timing_repeats=0)
+        assert report["split_scheme"] == "per-class seed 7", name
+        assert json.loads((tmp_path / name / "metrics.json").read_text())["split_scheme"] == "per-class seed 7"
+        text = (tmp_path / name / "results.md").read_text()
+        assert "split=per-class seed 7" in text and "split=official" not in text, text
+
+
 def test_pooled_files_give_the_same_metrics(fake_run, evaluated, tmp_path):
     run_dir, embeddings, _ = fake_run
     report, _ = evaluated
