@@ -274,10 +274,6 @@ class InputRules:
         except ValueError as error:
             raise VideoFailure("video_unreadable", str(error)) from None
 
-    def _info(self, path, video: VideoSource, fps: float, frames: int, width: int, height: int) -> VideoInfo:
-        return VideoInfo(path=str(path), fps=fps, width=int(width), height=int(height), frame_count=int(frames),
-                         reported_fps=video.reported_fps)
-
     def read_video(self, path) -> tuple[np.ndarray, VideoInfo]:
         """Decode a whole video under the rules (``prepare``).
 
@@ -294,7 +290,8 @@ class InputRules:
             frames = list(video.frames())
         check_frame_count(path, len(frames), video.frame_count, self.min_frames)
         array = np.stack(frames)
-        return array, self._info(path, video, fps, len(frames), array.shape[2], array.shape[1])
+        return array, dataclasses.replace(video.info(), path=str(path), fps=fps, frame_count=len(frames),
+                                          width=array.shape[2], height=array.shape[1])
 
     def probe_video(self, path) -> VideoInfo:
         """Check a video under the rules without keeping its frames (``predict``, ``stream``): one pass of ``grab``.
@@ -310,7 +307,7 @@ class InputRules:
             fps = check_frame_rate(video.reported_fps, path, self.fps)
             decoded = video.count_frames()
         check_frame_count(path, decoded, video.frame_count, self.min_frames)
-        return self._info(path, video, fps, decoded, video.width, video.height)
+        return dataclasses.replace(video.info(), path=str(path), fps=fps, frame_count=decoded)
 
     def source_rate(self, source: VideoSource) -> float:
         """The frame rate of an open stream source: a camera's (``--fps``, else its own, else 30), a file's after
