@@ -194,6 +194,31 @@ def read_video(path, max_frames: int | None = None, min_frames: int = 1) -> tupl
     return array, dataclasses.replace(info, frame_count=len(frames), height=array.shape[1], width=array.shape[2])
 
 
+def read_image(path) -> tuple[np.ndarray, np.ndarray | None]:
+    """Decode a still image (any format OpenCV reads) as RGB, with its alpha channel when it has one.
+
+    Args:
+        path: the image file.
+
+    Returns:
+        ``(rgb (H, W, 3) uint8, alpha (H, W) uint8 or None)``; grey images are made RGB.
+
+    Raises:
+        ValueError: a missing, empty or unreadable file (one line naming it).
+
+    Example:
+    >>> rgb, alpha = read_image("hand_photos/fist/0.png")  # doctest: +SKIP
+    """
+    cv2 = _cv2()
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None:
+        raise ValueError(f"{path}: could not read the image. Received: a missing, unreadable or empty file")
+    if raw.ndim == 2:
+        raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
+    alpha = raw[:, :, 3] if raw.shape[2] == 4 else None
+    return np.ascontiguousarray(cv2.cvtColor(raw[:, :, :3], cv2.COLOR_BGR2RGB)), alpha
+
+
 #: container suffix -> OpenCV fourcc.  ``.webm`` (VP9) is what current browsers play and
 #: what the ``opencv-contrib-python`` wheel encodes (its FFmpeg has no H.264 encoder);
 #: ``.mp4``/``.mov`` get MPEG-4 Part 2 (``mp4v``), which desktop players open but Chrome

@@ -57,3 +57,21 @@ def test_an_empty_stream_has_no_first_frame(clip):
         assert video.read() is None
         with pytest.raises(ValueError, match=r"clip\.avi: no frame could be read\. Received: an empty stream"):
             video.first_frame()
+
+
+def test_read_image_gives_rgb_and_alpha_and_a_one_line_error(tmp_path):
+    import cv2
+
+    from stadnet_keras.video import read_image
+
+    bgra = np.zeros((4, 6, 4), np.uint8)
+    bgra[..., 0], bgra[..., 3] = 255, 7  # blue, alpha 7
+    cv2.imwrite(str(tmp_path / "a.png"), bgra)
+    cv2.imwrite(str(tmp_path / "grey.png"), np.full((3, 5), 90, np.uint8))
+    rgb, alpha = read_image(tmp_path / "a.png")
+    assert rgb.shape == (4, 6, 3) and rgb[0, 0].tolist() == [0, 0, 255] and alpha.tolist() == [[7] * 6] * 4
+    grey, no_alpha = read_image(tmp_path / "grey.png")
+    assert grey.shape == (3, 5, 3) and (grey == 90).all() and no_alpha is None
+    (tmp_path / "bad.jpg").write_bytes(b"no image")
+    with pytest.raises(ValueError, match=r"bad.jpg: could not read the image. Received: "):
+        read_image(tmp_path / "bad.jpg")
