@@ -2,7 +2,9 @@
 
 One function, :func:`video_features`, turns a video (file, array or frame iterator) and
 the raw keypoints of its person into everything StaDNet consumes, exactly as the paper's
-spatial attention module does (§5-6, DESIGN §4). ``stadnet prepare``
+spatial attention module does (§5-6, DESIGN §4); :func:`image_features` does the same
+for one still photo (``stadnet train-static`` on photos of people), with the hand's own
+box where no body is visible. ``stadnet prepare``
 (:mod:`stadnet_keras.data.prepare`), offline recognition
 (:mod:`stadnet_keras.inference.offline`) and the benchmarks call it; the live recogniser
 (:mod:`stadnet_keras.inference.live`) runs the same steps frame by frame with the
@@ -22,6 +24,7 @@ import numpy as np
 # the crop geometry and its checks live in hands.py; this module only chains the stages
 from stadnet_keras.hands import (
     DEFAULT_DEPTH,
+    HAND_BOX_SCALE,
     MAX_SIDE,
     MIN_SIDE,
     REFERENCE_HEIGHT,
@@ -31,6 +34,8 @@ from stadnet_keras.hands import (
     box_sides,
     crop_matrices,
     hand_locations,
+    hand_own_sides,
+    pose_hand_from_hand,
 )
 from stadnet_keras.parameters import CROP_SIZE, check_crop_side
 from stadnet_keras.pose.keypoints import PoseSequence
@@ -62,6 +67,10 @@ class VideoFeatures:
         hand_source: ``(T, 2)`` int8, where each hand centre came from: an index into
             :data:`stadnet_keras.hands.CENTRE_SOURCES` (``hand``, ``pose_hand``,
             ``held``, ``forearm``, ``wrist``, ``absent``).
+        box_sizing: ``(T, 2)`` int8, how each box side was found: an index into
+            :data:`BOX_SIZINGS` (``depth``; ``hand``, the hand's own box of
+            :func:`image_features`; ``absent``); ``None`` from :func:`video_features`,
+            where every box is ``depth``-sized.
     """
 
     x_dyn: np.ndarray
@@ -77,6 +86,12 @@ class VideoFeatures:
     size: int
     reference_height: float = REFERENCE_HEIGHT
     hand_source: np.ndarray | None = None
+    box_sizing: np.ndarray | None = None
+
+
+#: How a box side was found (``VideoFeatures.box_sizing`` indexes this).
+BOX_SIZINGS = ("absent", "depth", "hand")
+SIZING_ABSENT, SIZING_DEPTH, SIZING_HAND = range(len(BOX_SIZINGS))
 
 
 def _frame_source(video_or_frames) -> tuple[Iterator[np.ndarray], int, int, int | None, str]:
@@ -262,4 +277,69 @@ def video_features(
     )
 
 
-__all__ = ["VideoFeatures", "video_features"]
+# --------------------------------------------------------------------------- still images
+def image_features(
+    image,
+    sequence: PoseSequence,
+    depth_estimators,
+    size: int = CROP_SIZE,
+    hand_box_scale: float = HAND_BOX_SCALE,
+    **kwargs,
+) -> VideoFeatures:
+    """The spatial attention module on one still image: :func:`video_features` on a one-frame clip.
+
+    Where a body is visible (the depth estimators have what the Neck or that hand's
+    estimate needs: ``DepthEstimators.predict(..., return_valid=True)``), each box is the
+    pipeline's: centred and oriented by :func:`~stadnet_keras.hands.hand_locations`,
+    sized from the learned depth. Where only a hand is visible, the depth would be a
+    guess, so the box is the hand's own (:func:`~stadnet_keras.hands.hand_own_sides`):
+    the mean of its keypoints, oriented along its wrist -> knuckles axis, ``hand_box_scale``
+    wrist -> knuckles lengths wide. ``box_sizing`` records which (:data:`BOX_SIZINGS`).
+
+    Args:
+        image: ``(H, W, 3)`` uint8 RGB image.
+        sequence: the person's raw keypoints in the image's pixels, one frame.
+        depth_estimators: as for :func:`video_features`, with ``predict(body_ref,
+            return_valid=True)``.
+        size: crop side ``S`` (>= 75).
+        hand_box_scale: side of a hand's own box in wrist -> knuckles lengths.
+        **kwargs: more :func:`video_features` arguments (``layout``, ``filter_kwargs``, ...).
+
+    Returns:
+        A one-frame :class:`VideoFeatures` with ``box_sizing``.
+
+    Example:
+    >>> person = get_backend("mediapipe", static_image_mode=True).extract_frames(rgb[None], fps=1.0)  # doctest: +SKIP
+    >>> features = image_features(rgb, person, load_depth_estimators(), size=224)                   # doctest: +SKIP
+    >>> features.right[0].shape, BOX_SIZINGS[features.box_sizing[0, 1]]                              # doctest: +SKIP
+    ((224, 224, 3), 'depth')
+    """
+    image = _check_frame(image, 0, None, "image_features")
+    if not isinstance(sequence, PoseSequence) or len(sequence) != 1:
+        raise ValueError(f"image_features: `sequence` must be a one-frame PoseSequence. Received: "
+                         f"{len(sequence) if isinstance(sequence, PoseSequence) else type(sequence).__name__} frames")
+    features = video_features(image[None], sequence, depth_estimators, size=size, **kwargs)
+    reference = features.sequence.to_reference_frame(features.reference_height)
+    valid = depth_estimators.predict(reference.body, return_valid=True)
+    sizing = np.where(features.hand_present.astype(bool), SIZING_DEPTH, SIZING_ABSENT).astype(np.int8)
+    for column, side in enumerate(SIDES):
+        if valid["neck_valid"][0] or valid[f"{side}_valid"][0]:
+            continue
+        hand = getattr(features.sequence, f"hand_{side}")
+        sides = hand_own_sides(hand, hand_box_scale)
+        if not sides[0] > 0:
+            continue
+        located = hand_locations(np.zeros_like(features.sequence.body), hand, side, pose_hand=pose_hand_from_hand(hand))
+        box = np.concatenate([located["centres"][0], sides, located["angles"]]).astype(np.float32)
+        (crops,), _ = _crop_stream(image[None], [crop_matrices(box[None, :2], box[None, 2], box[None, 3], features.size)],
+                                   [np.ones(1, bool)], features.size, image.shape[0], "image_features")
+        getattr(features, side)[0] = crops[0]
+        features.boxes[0, column] = box
+        features.hand_present[0, column] = 1
+        features.hand_source[0, column] = located["source"][0]
+        sizing[0, column] = SIZING_HAND
+    features.box_sizing = sizing
+    return features
+
+
+__all__ = ["BOX_SIZINGS", "VideoFeatures", "image_features", "video_features"]

@@ -56,6 +56,15 @@ Definitions (DESIGN §4, "Hand crops"):
   clips 1-20 the wrist-to-knuckles length follows the detected box side with a median
   absolute log-ratio of 0.24 (correlation 0.33), the depth-based side with 0.13 (0.61).
 - **Boxes** in original pixels: ``(centre_x, centre_y, side, angle)`` per hand.
+- **A hand without a body** (a still photo of a hand, :func:`stadnet_keras.clip.image_features`):
+  no skeleton for the depth estimators, so the box is the hand's own: its 21 keypoints
+  give the pose model's hand points (:func:`pose_hand_from_hand`: wrist, little and
+  index knuckles, thumb), hence the centre (the mean of the keypoints), the orientation
+  (the hand axis wrist -> knuckles, the same fallback as above) and the side
+  ``HAND_BOX_SCALE`` times the wrist -> knuckles length (:func:`hand_own_sides`).
+  ``HAND_BOX_SCALE = 2.9`` is the median ratio of the depth-based side to that length
+  over the hands the hand model saw with a body in the 40 shared gesture photos (43
+  hands; quartiles 2.67 and 3.27), so the two kinds of crop frame a hand alike.
 
 No Keras / TensorFlow import in this module.
 
@@ -99,6 +108,11 @@ REFERENCE_HEIGHT = 1080.0
 UPRIGHT = 90.0
 #: Hand centre along the pose model's wrist -> knuckles axis, in units of that axis.
 POSE_HAND_REACH = 1.0
+#: Box side of a hand seen without a body, in units of its wrist -> knuckles length (module docstring).
+HAND_BOX_SCALE = 2.9
+#: The 21 hand keypoints that stand for the pose model's hand points (wrist, little and index
+#: knuckles, thumb knuckle; the order of :data:`~stadnet_keras.pose.keypoints.POSE_HAND_NAMES`).
+HAND_KEYPOINTS_AS_POSE_HAND = (0, 17, 5, 2)
 
 #: Where a hand centre came from (``hand_locations(...)["source"]`` indexes this).
 CENTRE_SOURCES = ("absent", "hand", "pose_hand", "held", "forearm", "wrist")
@@ -273,6 +287,48 @@ def hand_centres(body, hand, side: str, threshold: float = 0.0, pose_hand=None, 
     """
     located = hand_locations(body, hand, side, threshold, pose_hand=pose_hand, hand_held=hand_held)
     return located["centres"], located["present"]
+
+
+def pose_hand_from_hand(hand) -> np.ndarray:
+    """The pose model's four hand points ``(T, 4, 3)`` taken from 21 hand keypoints ``(T, 21, 3)``.
+
+    Wrist, little and index knuckles, thumb knuckle (:data:`HAND_KEYPOINTS_AS_POSE_HAND`):
+    the points MediaPipe's pose model marks, so a hand seen without a body gets the hand
+    axis (wrist -> knuckles) of :func:`hand_locations` as its orientation.
+
+    Example:
+    >>> import numpy as np
+    >>> hand = np.zeros((1, 21, 3)); hand[0, :, 2] = 1; hand[0, 0, :2] = (5, 9)
+    >>> pose_hand_from_hand(hand)[0, 0].tolist()
+    [5.0, 9.0, 1.0]
+    """
+    return _points("hand", hand, NUM_HAND_JOINTS)[:, list(HAND_KEYPOINTS_AS_POSE_HAND)]
+
+
+def hand_own_sides(hand, scale: float = HAND_BOX_SCALE, threshold: float = 0.0) -> np.ndarray:
+    """Box sides of hands seen without a body: ``scale`` times the wrist -> knuckles length (``(T,)`` float32).
+
+    The knuckles are the midpoint of the index and little-finger knuckles (keypoints 5
+    and 17), as for the pose model's hand points in :func:`hand_locations`. A frame
+    without the wrist or either knuckle gets 0 (no box).
+
+    Args:
+        hand: ``(T, 21, 3)`` hand keypoints in any pixel frame.
+        scale: side in wrist -> knuckles lengths (:data:`HAND_BOX_SCALE`).
+        threshold: a keypoint is present when its confidence is ``> threshold``.
+
+    Example:
+    >>> import numpy as np
+    >>> hand = np.zeros((1, 21, 3)); hand[0, [0, 5, 17], 2] = 1
+    >>> hand[0, 0, :2] = (50, 100); hand[0, 5, :2] = (40, 60); hand[0, 17, :2] = (60, 60)
+    >>> hand_own_sides(hand, scale=2.0).tolist()
+    [80.0]
+    """
+    if not float(scale) > 0:
+        raise ValueError(f"`scale` must be > 0. Received: scale={scale}")
+    points, present = _pose_hand_points(pose_hand_from_hand(hand), len(np.asarray(hand)), threshold)
+    length = np.linalg.norm(points[:, 1] - points[:, 0], axis=1)
+    return np.where(present, float(scale) * length, 0.0).astype(np.float32)
 
 
 def _angle_degrees(delta: np.ndarray) -> np.ndarray:
@@ -528,6 +584,8 @@ def crop_hands(
 
 __all__ = [
     "CENTRE_SOURCES",
+    "HAND_BOX_SCALE",
+    "HAND_KEYPOINTS_AS_POSE_HAND",
     "POSE_HAND_REACH",
     "FOCAL_LENGTH",
     "HAND_EXTENT",
@@ -542,5 +600,7 @@ __all__ = [
     "forearm_angles",
     "hand_centres",
     "hand_locations",
+    "hand_own_sides",
     "points_in_boxes",
+    "pose_hand_from_hand",
 ]

@@ -13,7 +13,7 @@ import numpy as np
 
 from stadnet_keras import clip
 from stadnet_keras.hands import CENTRE_SOURCES
-from stadnet_keras.pose.keypoints import R_ELBOW, R_WRIST
+from stadnet_keras.pose.keypoints import R_ELBOW, R_WRIST, PoseSequence
 from tests.test_hands import ConstantDepth, _frames, _person
 
 
@@ -64,3 +64,44 @@ def test_held_hand_keypoints_move_with_the_wrist_through_the_pipeline():
                                 filter_kwargs={"hands_follow_wrist": False})
     lag = complete.boxes[5:9, 1, 0] - paper.boxes[5:9, 1, 0]
     assert lag.max() > 10.0
+
+
+# --------------------------------------------------------------------------- still images
+def _one_frame(sequence):
+    return sequence[:1].replace(fps=1.0)
+
+
+def test_image_features_is_the_video_pipeline_on_one_frame_where_a_body_is_visible():
+    from stadnet_keras.depth.estimators import load_depth_estimators
+
+    depth = load_depth_estimators()
+    image, person = _frames(1)[0], _one_frame(_person(1))
+    still = clip.image_features(image, person, depth, size=80)
+    video = clip.video_features(image[None], person, depth, size=80)
+    np.testing.assert_array_equal(still.boxes, video.boxes)
+    np.testing.assert_array_equal(still.right, video.right)
+    assert [clip.BOX_SIZINGS[code] for code in still.box_sizing[0]] == ["depth", "depth"]
+    assert video.box_sizing is None
+
+
+def test_image_features_gives_a_hand_without_a_body_its_own_box():
+    from stadnet_keras.depth.estimators import load_depth_estimators
+    from stadnet_keras.hands import HAND_BOX_SCALE, crop_hands
+
+    image = _frames(1)[0]
+    hand = np.zeros((1, 21, 3), np.float32)
+    hand[0, :, :2] = (150, 120)
+    hand[0, :, 2] = 1.0
+    hand[0, 0, :2] = (150, 150)  # wrist below, knuckles 24 px to its right and 24 px up: the hand leans right
+    hand[0, 5, :2], hand[0, 17, :2] = (164, 126), (184, 126)
+    person = PoseSequence(np.zeros((1, 25, 3), np.float32), None, hand, fps=1.0, width=320, height=240)
+    still = clip.image_features(image, person, load_depth_estimators(), size=80)
+    assert [clip.BOX_SIZINGS[code] for code in still.box_sizing[0]] == ["absent", "hand"]
+    assert still.hand_present[0].tolist() == [0, 1] and CENTRE_SOURCES[still.hand_source[0, 1]] == "hand"
+    centre = hand[0, :, :2].mean(axis=0)
+    side = HAND_BOX_SCALE * np.hypot(24, 24)
+    np.testing.assert_allclose(still.boxes[0, 1], [*centre, side, 45.0], rtol=1e-4)
+    # the crop is the one crop_hands cuts for that box (one crop routine)
+    expected = crop_hands(image[None], [centre], [side], [45.0], [True], 240, 80, reference_height=240)
+    np.testing.assert_array_equal(still.right[0], expected[0])
+    assert not still.left.any()

@@ -484,3 +484,18 @@ def test_video_features_rejects_bad_inputs():
         clip.video_features(_frames(3), _person(3), WrongDepth(), size=80)
     with pytest.raises(ValueError, match="size"):
         clip.video_features(_frames(3), _person(3), ConstantDepth(), size=32)
+
+
+def test_hand_own_sides_scale_the_wrist_to_knuckles_length_and_need_all_three_points():
+    from stadnet_keras.hands import HAND_BOX_SCALE, hand_own_sides, pose_hand_from_hand
+
+    hand = np.zeros((3, 21, 3), np.float32)
+    hand[:, :, 2] = 1.0
+    hand[:, 0, :2] = (100, 100)
+    hand[:, 5, :2], hand[:, 17, :2] = (94, 70), (106, 62)  # knuckles' midpoint (100, 66): 34 px from the wrist
+    hand[1, 17, 2] = 0.0  # no little-finger knuckle
+    hand[2, 0, 2] = 0.0  # no wrist
+    np.testing.assert_allclose(hand_own_sides(hand), [HAND_BOX_SCALE * 34, 0, 0], rtol=1e-6)
+    assert pose_hand_from_hand(hand)[0, :3, :2].tolist() == [[100, 100], [106, 62], [94, 70]]  # wrist, pinky, index
+    with pytest.raises(ValueError, match="scale"):
+        hand_own_sides(hand, scale=0)
