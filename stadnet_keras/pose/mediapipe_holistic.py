@@ -6,7 +6,11 @@
   between calls) on an image: the one person it follows, body and hands;
 - :meth:`~MediaPipeHolisticBackend.detect`: MediaPipe Pose in static-image mode: the
   person its detector finds first in a still image (no state), with an outline of its
-  upper body for the person's box.
+  upper body for the person's box;
+- :meth:`~MediaPipeHolisticBackend.detect_hands`: MediaPipe Hands in static-image mode
+  (palm detector + hand landmarks, both in the wheel): every hand in a still image,
+  with or without a body around it (photos where Holistic, which looks for hands
+  only around a body's wrists, misses them).
 
 Landmarks are mapped by :mod:`.mediapipe_landmarks` (pixels, visibility as confidence,
 Neck and MidHip as midpoints). Whom to follow when several people are in view is not
@@ -33,11 +37,12 @@ from pathlib import Path
 
 import numpy as np
 
-from stadnet_keras.pose.keypoints import check_frame, inside_frame
+from stadnet_keras.pose.keypoints import NUM_HAND_JOINTS, check_frame, inside_frame
 from stadnet_keras.pose.mediapipe_landmarks import (
     NUM_MEDIAPIPE_POSE_LANDMARKS,
     holistic_result_person,
     landmark_array,
+    mediapipe_hand_to_openpose,
     mediapipe_pose_hands,
     mediapipe_pose_to_body25,
 )
@@ -51,6 +56,10 @@ _POSE_MODEL_FILES = {
     1: "modules/pose_landmark/pose_landmark_full.tflite",
     2: "modules/pose_landmark/pose_landmark_heavy.tflite",
 }
+#: The hand model files MediaPipe Hands (``model_complexity=1``) loads; both ship inside the wheel.
+_HANDS_MODEL_FILES = ("modules/palm_detection/palm_detection_full.tflite", "modules/hand_landmark/hand_landmark_full.tflite")
+#: MediaPipe Hands' handedness assumes a mirrored (selfie) image: its label -> the person's own side.
+_HANDEDNESS_SIDE = {"Left": "right", "Right": "left"}
 
 
 def _import_mediapipe():
@@ -147,6 +156,7 @@ class MediaPipeHolisticBackend:
         )
         self._fresh = True
         self._pose = None  # the still-image Pose model of detect(), built on first use
+        self._hands = None  # the still-image Hands model of detect_hands(), built on first use
         # An open MediaPipe graph makes the interpreter hang at exit: close it when this
         # object is collected or, at the latest, when the interpreter exits.
         self._finalizers = [weakref.finalize(self, self._holistic.close)]
@@ -166,7 +176,7 @@ class MediaPipeHolisticBackend:
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
         """Release the MediaPipe graphs (idempotent)."""
-        self._holistic = self._pose = None
+        self._holistic = self._pose = self._hands = None
         for finalizer in self._finalizers:
             finalizer()
 
@@ -257,6 +267,47 @@ class MediaPipeHolisticBackend:
         outline[~inside_frame(outline, width, height)] = 0.0
         person["outline"] = outline
         return person
+
+    def detect_hands(self, image, max_hands: int = 2) -> list[dict]:
+        """Every hand MediaPipe Hands (static-image mode) finds in ``image``, body or not.
+
+        MediaPipe Hands runs its palm detector on the whole image, then its hand
+        landmark model (``model_complexity=1``: ``palm_detection_full`` and
+        ``hand_landmark_full``, both inside the wheel; nothing is downloaded).
+
+        Args:
+            image: ``(H, W, 3)`` uint8 RGB image.
+            max_hands: most hands returned.
+
+        Returns:
+            One dict per hand, most confident first: ``{"hand": (21, 3) float32 pixels
+            (confidence ``hand_confidence``, points outside the image missing),
+            "side": "left" | "right"`` (the person's own side: MediaPipe's handedness
+            label assumes a mirrored image and is swapped back), ``"score":`` the
+            handedness score ``}``; empty when there is none.
+        """
+        self._check_open()
+        if self._hands is None:
+            root = Path(self._mediapipe.__file__).parent
+            missing = [name for name in _HANDS_MODEL_FILES if not (root / name).exists()]
+            if missing:
+                raise ValueError(f"MediaPipe Hands needs {', '.join(missing)}, which the installed mediapipe wheel "
+                                 f"lacks (this package never downloads). Received: mediapipe in {root}")
+            self._hands = self._mediapipe.solutions.hands.Hands(
+                static_image_mode=True, max_num_hands=int(max_hands), model_complexity=1,
+                min_detection_confidence=self.min_detection_confidence,
+            )
+            self._finalizers.append(weakref.finalize(self, self._hands.close))
+        image = check_frame(image)
+        height, width = image.shape[:2]
+        results = self._hands.process(image)
+        hands = []
+        for landmarks, handedness in zip(results.multi_hand_landmarks or (), results.multi_handedness or ()):
+            label = handedness.classification[0]
+            points = mediapipe_hand_to_openpose(landmark_array(landmarks, NUM_HAND_JOINTS), width, height,
+                                                self.hand_confidence)
+            hands.append({"hand": points, "side": _HANDEDNESS_SIDE.get(label.label, "left"), "score": float(label.score)})
+        return sorted(hands, key=lambda hand: -hand["score"])[: int(max_hands)]
 
 
 __all__ = ["MediaPipeHolisticBackend"]
