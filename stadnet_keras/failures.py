@@ -1,8 +1,9 @@
 """``failures.csv``: the one list of the videos a batch command could not process, and why.
 
 Every batch command that goes on past a bad video (``stadnet prepare``, ``stadnet
-merge``, ``stadnet extract-pose``, ``extract-pose --from``) lists what failed in a CSV
-of these columns, one row per video, in the order of the command's input::
+merge``, ``stadnet extract-pose``, ``extract-pose --from``) or photo (``stadnet
+train-static`` on photos of people) lists what failed in a CSV of these columns, one
+row per video or photo, in the order of the command's input::
 
     video,label,split,reason,message
 
@@ -12,7 +13,7 @@ of these columns, one row per video, in the order of the command's input::
 ``message`` is one line for a person (file, frame, what was expected). The file is
 written atomically (:mod:`stadnet_keras.io`) and rewritten by every run: it lists the
 failures of the latest one. ``prepare`` writes ``<out without .h5>.failures.csv``
-(:func:`default_failures_path`), ``extract-pose`` ``DIR/failures.csv``
+(:func:`default_failures_path`), ``extract-pose`` and ``train-static`` ``DIR/failures.csv``
 (:data:`FAILURES_FILE`).
 
 Standard library only (a leaf: the pose stage writes it too).
@@ -45,6 +46,7 @@ FAILURE_REASONS = {
     "unknown_label": "a label outside the known classes",
     "static_labels": "the per-frame static label file is missing or wrong",
     "no_person": "no person in any frame (an all-zero sample)",
+    "no_hand": "no hand found in a photo (train-static on photos of people)",
     "duplicate_output": "another input of the run writes the same output folder",
     "error": "anything else: an exception (its type first) or a worker process that died",
 }
