@@ -5,6 +5,19 @@ The data sources, the augmentation and the outputs are described in
 learning rate and eager mode come from the pipeline config (section ``static_detector``;
 ``--config``, ``--set``) unless given as options here.
 
+DATA is a folder with one sub-folder of images per class, or a features file. The images
+may be photos of people (``--photos people``): the hand is found with the pipeline's pose
+models (MediaPipe Holistic in still-image mode, MediaPipe Hands for a hand it misses) and
+cropped as ``stadnet prepare`` crops a video frame (oriented along the forearm, sized
+from the learned depth; the hand's own box where no body is visible), the raised hand
+when two are found. Or they may be ready hand crops (``--photos crops``), used as they
+are. The default ``--photos auto`` decides per image: one within 2 % of square with no
+body in it is a crop, any other a photo. The crops go to ``OUT/hand_crops/`` (listed in
+``OUT/hand_crops.csv``; a rerun with the same photos and settings reuses them), and the
+photos with no hand found are left out, listed on standard error and in
+``OUT/failures.csv``. The pose backend, person choice and depth weights are the
+pipeline config's (``prepare.backend``, ``depth.weights``; ``--person``, ``--depth-weights``).
+
 The detector takes the crops of its training data: with a features file, the file's crop
 side ``S`` (a different ``--input-size`` / ``static_detector.input_size`` is an error,
 never a silent resize); with an image folder, ``static_detector.input_size`` or else
@@ -22,6 +35,7 @@ terminal or one line per epoch in a log (``--progress`` to choose).
 Example:
     ``stadnet train-static features.h5 --out static/ --config demo``
     ``stadnet train-static hand_photos/ --out static/ --weights imagenet --input-size 224``
+    ``stadnet train-static crops/ --out static/ --photos crops``
 """
 
 from __future__ import annotations
@@ -31,18 +45,22 @@ from pathlib import Path
 
 from stadnet_keras.commands.options import (
     add_config_options,
+    add_person_option,
     add_progress_option,
+    depth_estimators,
     features_crop_size,
     given_or,
     load_command_config,
 )
+from stadnet_keras.data.hand_photos import PHOTO_MODES
 from stadnet_keras.parameters import check_crop_size
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``stadnet train-static``."""
     parser.add_argument("data", type=Path, metavar="DATA", nargs="?", default=None,
-                        help="folder with one sub-folder of images per class, or a features HDF5 with static labels")
+                        help="folder with one sub-folder of images per class (photos of people or hand crops), "
+                             "or a features HDF5 with static labels")
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     parser.add_argument("--input-size", type=int, default=None,
                         help="crop side in pixels, >= 75 (default: static_detector.input_size, else the features "
@@ -70,6 +88,13 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frame-stride", type=int, default=None, metavar="K",
                         help="features file: train and validate on the crops of every K-th frame (neighbouring "
                              "frames are near copies; default: static_detector.frame_stride, 1)")
+    parser.add_argument("--photos", choices=PHOTO_MODES, default=None,
+                        help="what an image folder holds: people (photos of people: the hand is found and cropped as "
+                             "the pipeline crops it), crops (ready hand crops, used as they are) or auto (default: per "
+                             "image, one within 2%% of square with no body in it is a crop, any other a photo)")
+    add_person_option(parser)
+    parser.add_argument("--depth-weights", default=None,
+                        help="photos of people: depth estimator folder (default: depth.weights, the shipped weights/depth)")
     add_progress_option(parser)
     parser.add_argument("--run-eagerly", action="store_true",
                         help="no graph tracing (quicker for a few tiny steps, slower for real training; "
@@ -112,6 +137,27 @@ def save_initial_detector(out: Path, size: int, weights) -> Path:
     return path
 
 
+def photo_cropper(args, config, size):
+    """The :class:`~stadnet_keras.data.hand_photos.HandPhotoCropper` of an image folder (None for a features
+    file or ``--photos crops``): the config's backend, ``--person`` and the depth weights.
+
+    Raises:
+        ValueError: ``--photos`` or ``--depth-weights`` with a features file.
+    """
+    if args.data is None or _is_features_file(args.data):
+        given = [name for name, value in (("--photos", args.photos), ("--depth-weights", args.depth_weights)) if value]
+        if given and args.data is not None:
+            raise ValueError(f"{' and '.join(given)} only apply to an image folder; {args.data} is a features file. "
+                             f"Received: {' '.join(given)}")
+        return None
+    if args.photos == "crops":
+        return None
+    from stadnet_keras.data.hand_photos import HandPhotoCropper
+
+    return HandPhotoCropper(size, args.photos or "auto", backend=config.prepare.backend, person=args.person,
+                            depth_estimators=depth_estimators(args, config), **config.prepare.mediapipe)
+
+
 def run(args) -> int:
     """Runs ``stadnet train-static``; returns the exit status."""
     from stadnet_keras.config import detector_weights
@@ -132,26 +178,33 @@ def run(args) -> int:
         return 0
     from stadnet_keras.training.static import train_static_detector
 
-    metrics = train_static_detector(
-        args.data,
-        args.out,
-        crop_size=size,
-        weights=weights,
-        epochs=epochs,
-        batch_size=given_or(args.batch_size, settings.batch_size),
-        learning_rate=given_or(args.learning_rate, settings.learning_rate),
-        validation_split=args.validation_split,
-        seed=args.seed,
-        augment=not args.no_augment,
-        flip=args.flip,
-        max_rotation=args.max_rotation,
-        verbose=args.progress,
-        run_eagerly=args.run_eagerly or settings.run_eagerly,
-        bn_recalibration_batches=given_or(args.bn_recalibration_batches, settings.bn_recalibration_batches),
-        frame_stride=given_or(args.frame_stride, settings.frame_stride),
-        batch_norm_momentum=given_or(args.batch_norm_momentum, settings.batch_norm_momentum),
-        graph_optimizer=settings.graph_optimizer,
-    )
+    cropper = photo_cropper(args, config, size)
+    try:
+        metrics = train_static_detector(
+            args.data,
+            args.out,
+            crop_size=size,
+            weights=weights,
+            epochs=epochs,
+            batch_size=given_or(args.batch_size, settings.batch_size),
+            learning_rate=given_or(args.learning_rate, settings.learning_rate),
+            validation_split=args.validation_split,
+            seed=args.seed,
+            augment=not args.no_augment,
+            flip=args.flip,
+            max_rotation=args.max_rotation,
+            verbose=args.progress,
+            run_eagerly=args.run_eagerly or settings.run_eagerly,
+            bn_recalibration_batches=given_or(args.bn_recalibration_batches, settings.bn_recalibration_batches),
+            frame_stride=given_or(args.frame_stride, settings.frame_stride),
+            batch_norm_momentum=given_or(args.batch_norm_momentum, settings.batch_norm_momentum),
+            graph_optimizer=settings.graph_optimizer,
+            photos=args.photos or "auto",
+            cropper=cropper,
+        )
+    finally:
+        if cropper is not None:
+            cropper.close()
     print(
         f"{metrics['evaluated_on']} accuracy {metrics['accuracy']:.1%} on {metrics['num_evaluated']} crops "
         f"({metrics['num_train']} trained); wrote {Path(args.out) / 'static_detector.keras'}, metrics.json, "

@@ -3,8 +3,14 @@
 Two kinds of training data:
 
 - a **folder per class**: ``ROOT/<label>/*.jpg|jpeg|png|bmp`` (files directly in
-  ``ROOT`` and hidden folders are ignored). Non-square images are zero-padded to a
-  square, then resized to ``--input-size``. A PNG's alpha channel, when present, marks
+  ``ROOT`` and hidden folders are ignored) of **photos of people** or of **ready hand
+  crops** (``photos``, ``--photos auto|people|crops``; ``auto``, the default, decides per
+  image: one within 2 % of square with no body in it is a crop). The hand of a photo of
+  people is found and cropped as the video pipeline does
+  (:mod:`stadnet_keras.data.hand_photos`): the crops go to ``OUT/hand_crops/``, a table
+  of them to ``OUT/hand_crops.csv``, and the photos with no hand found to
+  ``OUT/failures.csv`` and standard error. A ready crop is used as it is: zero-padded to
+  a square, then resized to ``--input-size``; a PNG's alpha channel, when present, marks
   the background (alpha < 128);
 - a **features HDF5** (``stadnet prepare``) with per-frame static labels
   ``static_left``, ``static_right`` ``(N, T) i2`` (−1 = unknown): every frame and hand
@@ -48,12 +54,14 @@ from pathlib import Path
 import numpy as np
 
 from stadnet_keras import figures, metrics as metrics_lib
+from stadnet_keras.data.hand_photos import CROPS_FOLDER, check_photo_mode
 from stadnet_keras.io import atomic_path, atomic_write_text
 from stadnet_keras.parameters import CROP_SIZE, EMBEDDING_DIM, STATIC_DROPOUT
 from stadnet_keras.training.augmentation import Augmentation, background_mask, crop_dataset_class, random_background
 from stadnet_keras.training.batch_norm import RECALIBRATION_BATCH, override_batch_norm_momentum, recalibrate_batch_norm
 from stadnet_keras.training.compiling import FusedAdam, compile_for_fit, without_graph_optimizer
 from stadnet_keras.training.progress import keras_verbosity
+from stadnet_keras.video import read_image
 
 #: the public names: Augmentation, background_mask and the BatchNorm and grappler helpers live in
 #: augmentation.py, batch_norm.py and compiling.py and are importable from here too
@@ -92,7 +100,10 @@ def _resize(image, size):
 
 
 class FolderSource:
-    """Images in ``root/<label>/*`` (one folder per class, sorted names = class order)."""
+    """Images in ``root/<label>/*`` (one folder per class, sorted names = class order).
+
+    :meth:`from_files` makes one of given images (the hand crops of photos of people).
+    """
 
     def __init__(self, root):
         self.root = Path(root)
@@ -117,6 +128,30 @@ class FolderSource:
         self.labels = np.asarray(labels, "int64")
         self.description = str(self.root)
 
+    @classmethod
+    def from_files(cls, root, class_names, paths, labels, description=None):
+        """A source of the images ``paths`` (inside ``root``) with class indices ``labels``.
+
+        Raises:
+            ValueError: fewer than 2 classes hold an image.
+
+        Example:
+        >>> FolderSource.from_files("crops/", ("fist", "palm"), ["crops/fist/1.png", "crops/palm/2.png"], [0, 1])  # doctest: +SKIP
+        """
+        source = cls.__new__(cls)
+        source.root = Path(root)
+        source.class_names = tuple(class_names)
+        source.paths = [Path(path) for path in paths]
+        source.labels = np.asarray(labels, "int64").reshape(-1)
+        source.description = str(description if description is not None else root)
+        if len(source.paths) != len(source.labels):
+            raise ValueError(f"{source.description}: one label per image is needed. "
+                             f"Received: {len(source.paths)} images, {len(source.labels)} labels")
+        used = sorted({source.class_names[label] for label in source.labels.tolist()})
+        if len(used) < 2:
+            raise ValueError(f"{source.description}: need images of at least 2 classes. Received: {len(used)} ({used})")
+        return source
+
     def __len__(self):
         return len(self.paths)
 
@@ -126,19 +161,10 @@ class FolderSource:
 
     def load(self, index, size):
         """Returns ``(image (S, S, 3) uint8 RGB, background mask (S, S) bool)``."""
-        import cv2
-
-        path = self.paths[index]
-        raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if raw is None:
-            raise ValueError(f"{path}: could not read the image. Received: an unreadable or empty file")
-        if raw.ndim == 2:
-            raw = cv2.cvtColor(raw, cv2.COLOR_GRAY2BGR)
-        alpha = None
-        if raw.shape[2] == 4:
-            alpha = _resize(_square(raw[:, :, 3]), size)
-            raw = raw[:, :, :3]
-        image = _resize(_square(cv2.cvtColor(raw, cv2.COLOR_BGR2RGB)), size)
+        rgb, alpha = read_image(self.paths[index])
+        if alpha is not None:
+            alpha = _resize(_square(alpha), size)
+        image = _resize(_square(rgb), size)
         return image, background_mask(image, alpha)
 
     def split(self, validation_split, rng):
@@ -287,6 +313,30 @@ def open_source(data):
     raise FileNotFoundError(f"{data}: neither an image folder nor a features HDF5 file")
 
 
+def _photo_source(source, out, crop_size, photos, cropper, verbose):
+    """``(FolderSource of the hand crops, HandCrops)`` of a folder of photos (``out/hand_crops/``)."""
+    from stadnet_keras.data.hand_photos import HandPhotoCropper, crop_hand_photos
+
+    own = cropper is None
+    cropper = HandPhotoCropper(crop_size, photos) if own else cropper
+    if cropper.size != int(crop_size):
+        raise ValueError(f"the photo cropper cuts {cropper.size}-px crops but the detector takes {int(crop_size)} px. "
+                         f"Received: cropper.size={cropper.size}, crop_size={int(crop_size)}")
+    try:
+        crops = crop_hand_photos(source.paths, source.labels, source.class_names, source.root, out, cropper,
+                                 progress=bool(verbose))
+    finally:
+        if own:
+            cropper.close()
+    if verbose:
+        summary = crops.summary()
+        rate = "" if summary["hit_rate"] is None else f", hand found in {summary['hit_rate']:.0%} of the photos"
+        print(f"train-static: {len(crops.paths)} crops of {summary['images']} images ({summary['body']} of a person, "
+              f"{summary['hand']} of a hand alone, {summary['crop']} ready crops{rate}) in {crops.root}", flush=True)
+    return FolderSource.from_files(crops.root, source.class_names, crops.paths, crops.labels,
+                                   description=source.description), crops
+
+
 #: the Keras file of the Inception V3 ImageNet weights without the top (what ``weights="imagenet"`` downloads)
 IMAGENET_NOTOP_FILE = "inception_v3_weights_tf_dim_ordering_tf_kernels_notop.h5"
 
@@ -351,13 +401,15 @@ def train_static_detector(
     frame_stride=1,
     batch_norm_momentum=None,
     graph_optimizer=True,
+    photos="auto",
+    cropper=None,
     **kwargs,
 ):
     """Trains the static detector on an image folder or a features HDF5 (module docs).
 
     Args:
-        data: ``ROOT`` with one folder of images per class, or a features ``.h5`` file
-            with ``static_left`` / ``static_right`` labels.
+        data: ``ROOT`` with one folder of images per class (photos of people or hand
+            crops), or a features ``.h5`` file with ``static_left`` / ``static_right`` labels.
         out: output folder (created).
         crop_size: crop side ``S`` (≥ 75).
         weights: ``"imagenet"``, None / ``"none"`` or a weights path (see
@@ -383,6 +435,12 @@ def train_static_detector(
             0.99; :func:`override_batch_norm_momentum`); the saved detector keeps 0.99.
         graph_optimizer: run TensorFlow's graph optimizer (grappler) on the traced steps;
             False skips it (:func:`without_graph_optimizer`).
+        photos: what an image folder holds: ``"auto"`` (decided per image), ``"people"``
+            (photos of people: the hand is found and cropped) or ``"crops"`` (ready
+            crops, used as they are); :mod:`stadnet_keras.data.hand_photos`.
+        cropper: the :class:`~stadnet_keras.data.hand_photos.HandPhotoCropper` of an
+            image folder (``None``: one with ``photos``, ``crop_size`` and the default
+            backend, person and depth weights).
         **kwargs: ``input_size``, the old name of ``crop_size``.
 
     Returns:
@@ -409,7 +467,10 @@ def train_static_detector(
     if not 0.0 <= float(validation_split) < 1.0:
         raise ValueError(f"`validation_split` must be in [0, 1). Received: validation_split={validation_split}")
     source = open_source(data)
+    photo_crops = None
     try:
+        if isinstance(source, FolderSource) and check_photo_mode(photos) != "crops":
+            source, photo_crops = _photo_source(source, out, crop_size, photos, cropper, verbose)
         rng = np.random.default_rng(seed)
         train_indices, valid_indices = source.split(float(validation_split), rng)
         all_train = len(train_indices)
@@ -518,6 +579,8 @@ def train_static_detector(
             "evaluated_items": [source.item_name(int(index)) for index in eval_indices],
             "evaluated_predictions": predicted.astype(int).tolist(),
         }
+        if photo_crops is not None:
+            metrics["photos"] = {"mode": photos, "crops": CROPS_FOLDER, **photo_crops.summary()}
         atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
         atomic_write_text(out / "confusion.csv", metrics_lib.confusion_csv(normalised, source.class_names, digits=6))
         figures.plot_confusion_matrix(

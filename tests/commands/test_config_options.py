@@ -85,6 +85,28 @@ def test_train_static_passes_config_values_and_explicit_options_win(tmp_path, mo
     assert (explicit["batch_norm_momentum"], explicit["graph_optimizer"]) == (0.8, True)
 
 
+def test_train_static_builds_the_photo_cropper_for_an_image_folder_only(tmp_path, monkeypatch, capsys):
+    from stadnet_keras.data import hand_photos
+    from stadnet_keras.training import static as static_module
+
+    calls = []
+    monkeypatch.setattr(static_module, "train_static_detector", lambda data, out, **kwargs: calls.append(kwargs) or {
+        "evaluated_on": "validation", "accuracy": 1.0, "num_evaluated": 1, "num_train": 1})
+    built = []
+    monkeypatch.setattr(hand_photos, "HandPhotoCropper", lambda *args, **kwargs: built.append((args, kwargs)) or None)
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    base = ["train-static", str(photos), "--out", str(tmp_path / "out"), "--config", "demo"]
+    assert main(base + ["--person", "left"]) == 0
+    assert main(base + ["--photos", "crops"]) == 0
+    (args, kwargs), = built  # none for ready crops
+    assert args == (75, "auto") and (kwargs["backend"], kwargs["person"]) == ("mediapipe", "left")
+    assert [call["photos"] for call in calls] == ["auto", "crops"]
+    features = _features(tmp_path / "f.h5", 75)
+    assert main(["train-static", str(features), "--out", str(tmp_path / "out"), "--photos", "people"]) == 2
+    assert "--photos only apply to an image folder" in capsys.readouterr().err
+
+
 def test_prepare_reads_the_prepare_and_depth_sections(tmp_path, monkeypatch):
     from stadnet_keras.commands import prepare as prepare_command
     from stadnet_keras.data import prepare as prepare_module

@@ -167,17 +167,24 @@ def test_features_source_uses_labelled_present_crops_and_file_splits(tmp_path):
 
 
 @pytest.mark.slow
-def test_train_on_real_photos_writes_all_outputs(shared_data, tmp_path):
+@pytest.mark.mediapipe
+def test_train_on_real_photos_of_people_writes_all_outputs(shared_data, tmp_path):
+    pytest.importorskip("mediapipe", reason="photos of people are cropped with MediaPipe Holistic and Hands")
     photos = shared_data("gesture_photos")
     out = tmp_path / "static"
     argv = ["train-static", str(photos), "--out", str(out), "--input-size", "75", "--weights", "none",
             "--epochs", "1", "--batch-size", "32", "--run-eagerly"]
     assert cli.main(argv) == 0
-    for name in ("static_detector.keras", "metrics.json", "confusion.csv", "confusion.png", "history.csv"):
+    for name in ("static_detector.keras", "metrics.json", "confusion.csv", "confusion.png", "history.csv",
+                 "hand_crops.csv", "failures.csv"):
         assert (out / name).is_file(), name
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["class_names"] == ["call", "four", "none", "rock"]
-    assert (metrics["num_train"], metrics["num_valid"]) == (32, 8)
+    # whole-person photos: each is cropped at the hand (tests/data/test_hand_photos.py checks where)
+    assert metrics["photos"]["mode"] == "auto" and metrics["photos"]["crop"] == 0
+    assert metrics["photos"]["hit_rate"] >= 39 / 40
+    assert metrics["num_train"] + metrics["num_valid"] == 40 - metrics["photos"]["no_hand"]
+    assert metrics["num_valid"] == 8 and all(item.endswith(".jpg.png") for item in metrics["evaluated_items"])
     counts = np.asarray(metrics["confusion_counts"])
     assert counts.sum() == 8 and (counts.sum(axis=1) == 2).all()
     assert metrics["accuracy"] == pytest.approx(np.trace(counts) / counts.sum())
@@ -192,13 +199,57 @@ def test_train_on_real_photos_writes_all_outputs(shared_data, tmp_path):
     # The saved detector reproduces the reported predictions.
     detector = keras.saving.load_model(out / "static_detector.keras", safe_mode=True)
     assert detector.class_names == ("call", "four", "none", "rock") and detector.crop_size == 75
-    source = FolderSource(photos)
+    source = FolderSource(out / "hand_crops")  # the 75-px crops it trained on
     names = [source.item_name(index) for index in range(len(source))]
     indices = [names.index(item) for item in metrics["evaluated_items"]]
     images = np.stack([source.load(index, 75)[0] for index in indices]).astype("float32") / 255.0
     predicted = keras.ops.convert_to_numpy(detector(images, training=False)["static_gesture"]).argmax(-1)
     np.testing.assert_array_equal(predicted, metrics["evaluated_predictions"])
     np.testing.assert_array_equal(confusion_matrix(source.labels[indices], predicted, 4), counts)
+
+
+def _crop_folder(root, count=4):
+    rng = np.random.default_rng(5)
+    for label, name in enumerate(["a_class", "b_class"]):
+        (root / name).mkdir(parents=True)
+        for index in range(count):
+            cv2.imwrite(str(root / name / f"{index}.png"), hand_like_crop(label, rng)[:, :, ::-1])
+    return root
+
+
+def test_folder_source_from_files_needs_two_classes_and_a_label_per_image(tmp_path):
+    root = _crop_folder(tmp_path / "crops", 2)
+    paths = sorted(root.rglob("*.png"))
+    source = FolderSource.from_files(root, ("a_class", "b_class"), paths, [0, 0, 1, 1], description="photos/")
+    assert len(source) == 4 and source.item_name(2) == "b_class/0.png" and source.description == "photos/"
+    assert source.load(0, SIZE)[0].shape == (SIZE, SIZE, 3)
+    with pytest.raises(ValueError, match=r"at least 2 classes. Received: 1 \(\['a_class'\]\)"):
+        FolderSource.from_files(root, ("a_class", "b_class"), paths[:2], [0, 0])
+    with pytest.raises(ValueError, match="one label per image"):
+        FolderSource.from_files(root, ("a_class", "b_class"), paths, [0, 1])
+
+
+@pytest.mark.slow
+def test_ready_crops_are_used_as_they_are(tmp_path):
+    root = _crop_folder(tmp_path / "crops")
+    metrics = train_static_detector(root, tmp_path / "out", crop_size=SIZE, weights=None, epochs=1, batch_size=4,
+                                    verbose=0, run_eagerly=True, photos="crops", bn_recalibration_batches=1)
+    assert "photos" not in metrics and not (tmp_path / "out" / "hand_crops").exists()
+    assert all(item.endswith(".png") and not item.endswith(".png.png") for item in metrics["evaluated_items"])
+    with pytest.raises(ValueError, match="auto, people, crops"):
+        train_static_detector(root, tmp_path / "out", crop_size=SIZE, weights=None, photos="faces")
+
+
+@pytest.mark.slow
+@pytest.mark.mediapipe
+def test_auto_takes_square_images_without_a_body_for_ready_crops(tmp_path):
+    pytest.importorskip("mediapipe", reason="auto looks for a body with MediaPipe")
+    root = _crop_folder(tmp_path / "crops")
+    metrics = train_static_detector(root, tmp_path / "out", crop_size=SIZE, weights=None, epochs=1, batch_size=4,
+                                    verbose=0, run_eagerly=True, bn_recalibration_batches=1)
+    assert metrics["photos"]["crop"] == 8 and metrics["photos"]["hit_rate"] is None
+    for item in metrics["evaluated_items"]:  # copied as they are
+        assert (tmp_path / "out" / "hand_crops" / item).read_bytes() == (root / item).read_bytes()
 
 
 @pytest.mark.slow
