@@ -2,9 +2,9 @@
 
 One function, :func:`video_features`, turns a video (file, array or frame iterator) and
 the raw keypoints of its person into everything StaDNet consumes, exactly as the paper's
-spatial attention module does (§5-6, DESIGN §4); :func:`image_features` does the same
-for one still photo (``stadnet train-static`` on photos of people), with the hand's own
-box where no body is visible. ``stadnet prepare``
+spatial attention module does (§5-6, ``docs/architecture.md#data-flow``); :func:`image_features`
+does the same for one still photo (``stadnet train-static`` on photos of people), with the
+hand's own box where no body is visible. ``stadnet prepare``
 (:mod:`stadnet_keras.data.prepare`), offline recognition
 (:mod:`stadnet_keras.inference.offline`) and the benchmarks call it; the live recogniser
 (:mod:`stadnet_keras.inference.live`) runs the same steps frame by frame with the

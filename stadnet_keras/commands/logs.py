@@ -1,5 +1,8 @@
 """Quiet by default: what ``stadnet`` shows of TensorFlow's, absl's and MediaPipe's own logs.
 
+(The package's own messages, ``stadnet_keras.*`` loggers, are shown by
+:func:`stadnet_keras.cli.command_messages`: ``docs/architecture.md#messages``.)
+
 On a CPU-only machine TensorFlow and MediaPipe print about 25 lines per command before
 any work (oneDNN, "Unable to register cuDNN factory ... already registered", "computation
 placer already registered", ``cuInit: UNKNOWN ERROR (303)``, MediaPipe's "Feedback

@@ -1,14 +1,14 @@
 """Prediction time per video, measured two ways, each labelled with its device.
 
 The paper reports "57.17 ms per video excluding pre-processing"; the authors' released
-code times one ``predict`` of the head on precomputed embeddings (DESIGN §9). We
+code times one ``predict`` of the head on precomputed embeddings (``docs/architecture.md#prediction-time``). We
 measure both:
 
 - :func:`time_head_per_video` — the paper's way: the head model on precomputed
   embeddings + pose of one video (batch 1), median over repeats after warm-up; called
   as Keras does (``predict``, ``predict_on_batch``, ``call``) or through
   :class:`~stadnet_keras.models.fast_head.FastHead` (``fast``: the hoisted recurrent
-  maths near the weight-traffic bound, issue 15);
+  maths near the weight-traffic bound);
 - :func:`time_end_to_end` — a caller-supplied callable doing everything for one video
   (pose, depth, crops, CNN, head), so :mod:`stadnet_keras.inference` can plug in.
 

@@ -1,11 +1,12 @@
-"""End-to-end recognition from RGB video: offline (:class:`Recognizer`) and live (:class:`StreamRecognizer`).
+"""Offline recognition of whole clips (:class:`Recognizer`) and the run loading it shares with the live path.
 
 Offline, one clip: pose (MediaPipe Holistic, or OpenPose JSON) -> skeleton filter ->
 depth -> ``x_dyn`` and oriented hand crops (:func:`stadnet_keras.clip.video_features`)
 -> symmetric pad / trim to ``T`` -> full StaDNet -> top-k dynamic gestures and per-frame
 static gestures of each hand.
 
-Live, a stream of frames: the skeleton filter runs in its streaming form, each filtered
+Live (:class:`~stadnet_keras.inference.live.StreamRecognizer`, :mod:`.live`), a stream of
+frames: the skeleton filter runs in its streaming form, each filtered
 frame's two hand crops go through the static detector once and their embeddings are
 kept in a ring buffer, so a new frame costs two CNN passes, never a whole window. A
 motion-energy spotter (:mod:`stadnet_keras.spotting`) cuts the stream into gestures;
@@ -23,9 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stadnet_keras.data.sequences import SEQUENCE_LENGTH, pad_or_trim, sequence_window
+from stadnet_keras.data.sequences import pad_or_trim, sequence_window
 from stadnet_keras.clip import video_features
 from stadnet_keras.inference.results import static_entry, top_k_entries
+from stadnet_keras.parameters import SEQUENCE_LENGTH
 from stadnet_keras.pose.keypoints import PoseSequence
 from stadnet_keras.pose.person import DEFAULT_PERSON, check_person
 
@@ -42,7 +44,7 @@ class RunArtifacts:
     class_names: list
     static_class_names: tuple
     sequence_length: int
-    image_size: int
+    crop_size: int
     layout: str
     run_dir: Path
 
@@ -76,7 +78,7 @@ def load_run(run_dir) -> RunArtifacts:
         class_names=run.class_names(head.num_classes),
         static_class_names=tuple(static_class_names(detector)),
         sequence_length=int(head.sequence_length or SEQUENCE_LENGTH),
-        image_size=int(detector.input_shape[1]),
+        crop_size=int(detector.input_shape[1]),
         layout=run.layout(),
         run_dir=run.path,
     )
@@ -135,7 +137,7 @@ class Recognizer:
         self.filter_kwargs = dict(filter_kwargs or {})
         shape = model.input_shape["left_hand"] if isinstance(model.input_shape, dict) else model.input_shape[0]
         self.sequence_length = int(shape[1])
-        self.image_size = int(shape[2])
+        self.crop_size = int(shape[2])
 
     @classmethod
     def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person=DEFAULT_PERSON) -> "Recognizer":
@@ -177,7 +179,7 @@ class Recognizer:
         sequence = self.pose(video, pose_dir, pose_format, backend=backend)
         if len(sequence) == 0:
             raise ValueError(f"{video}: no frames with pose. Received: an empty pose sequence")
-        return video_features(video, sequence, self.depth_estimators, size=self.image_size,
+        return video_features(video, sequence, self.depth_estimators, size=self.crop_size,
                               layout=self.layout, filter_kwargs=self.filter_kwargs)
 
     # ------------------------------------------------------------------ prediction
@@ -185,8 +187,8 @@ class Recognizer:
         """Run the full model on one clip's unpadded arrays.
 
         At batch 1 the model runs as :class:`~stadnet_keras.models.fast_head.FastStaDNet`
-        (the detector on the present crops, then the head's hoisted recurrent maths, issue
-        15), equal to the Keras model within float tolerance; a model it does not support
+        (the detector on the present crops, then the head's hoisted recurrent maths),
+        equal to the Keras model within float tolerance; a model it does not support
         falls back to ``model.predict_on_batch`` (logged at debug level).
 
         Args:
@@ -224,9 +226,9 @@ class Recognizer:
                 "predict_arrays: left, right and pose must have the same number of frames. "
                 f"Received: {left.shape}, {right.shape}, {pose.shape}"
             )
-        if left.shape[1:] != (self.image_size, self.image_size, 3) or right.shape[1:] != left.shape[1:]:
+        if left.shape[1:] != (self.crop_size, self.crop_size, 3) or right.shape[1:] != left.shape[1:]:
             raise ValueError(
-                f"predict_arrays: crops must be ({self.image_size}, {self.image_size}, 3). Received: {left.shape[1:]}, {right.shape[1:]}"
+                f"predict_arrays: crops must be ({self.crop_size}, {self.crop_size}, 3). Received: {left.shape[1:]}, {right.shape[1:]}"
             )
         scale = 255.0 if left.dtype == np.uint8 else 1.0
         return {

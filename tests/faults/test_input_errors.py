@@ -1,4 +1,4 @@
-"""Issue 16, one-line errors: bad input files given to the commands end in one line naming the file,
+"""One-line errors: bad input files given to the commands end in one line naming the file,
 what was expected and what was received (``stadnet CMD: error: FILE: ... Received: ...``) and exit
 status 2, never a Python traceback nor a message without the file.
 
@@ -272,7 +272,7 @@ def light_recognizer(monkeypatch):
     from stadnet_keras.inference import offline
 
     class Light:
-        class_names, image_size, person = CLASS_NAMES, SIZE, "center"
+        class_names, crop_size, person = CLASS_NAMES, SIZE, "center"
 
         def predict_video(self, video, pose_dir=None, pose_format="auto", **options):
             offline.Recognizer.pose(self, video, pose_dir, pose_format)
