@@ -41,8 +41,8 @@ Outputs (in the training run's folder, ``OUT``):
   run compares (settings, photo size in bytes and modification time): a run whose
   settings and photos are unchanged reuses the crops it finds;
 - ``OUT/failures.csv`` (:mod:`stadnet_keras.failures`): every photo with no hand found
-  (``no_hand``) or that cannot be read (``error``), also printed on standard error; they
-  are left out of training, never silently.
+  (``no_hand``) or that cannot be read (``error``), also logged as a warning (on
+  standard error under ``stadnet``); they are left out of training, never silently.
 
 Measured on the 40 whole-person photos of the shared gesture set (10 each of call, four,
 rock, none; ``tests/data/test_hand_photos.py``): see the README's own-gestures recipe.
@@ -61,8 +61,8 @@ from __future__ import annotations
 import csv
 import dataclasses
 import io
+import logging
 import shutil
-import sys
 from pathlib import Path
 from typing import Sequence
 
@@ -92,6 +92,8 @@ ATTACH_REACH = 2.0
 TABLE_COLUMNS = ("photo", "label", "kind", "hand", "centre_source", "centre_x", "centre_y", "side", "angle", "crop",
                  "message", "settings", "photo_bytes", "photo_mtime_ns")
 _WRISTS = {"left": L_WRIST, "right": R_WRIST}
+
+logger = logging.getLogger(__name__)
 
 
 def check_photo_mode(mode: str) -> str:
@@ -394,7 +396,7 @@ def _copy(source: Path, target: Path) -> None:
 
 
 def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Sequence[str], root, out,
-                     cropper: HandPhotoCropper, depth_weights=None, progress: bool = True, stream=None) -> HandCrops:
+                     cropper: HandPhotoCropper, depth_weights=None, progress: bool = True) -> HandCrops:
     """Crop the hand of every photo into ``out/hand_crops/`` (module docstring), resuming where a run stopped.
 
     Args:
@@ -406,10 +408,10 @@ def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Seque
         cropper: a :class:`HandPhotoCropper`.
         depth_weights: the depth weights folder, only recorded (``None``: the shipped ones).
         progress: a progress bar of the photos on standard error.
-        stream: where the no-hand list goes (default ``sys.stderr``).
 
     Returns:
-        A :class:`HandCrops`; ``out/hand_crops.csv`` and ``out/failures.csv`` are written.
+        A :class:`HandCrops`; ``out/hand_crops.csv`` and ``out/failures.csv`` are written,
+        and the photos left out are logged as one warning (``stadnet_keras.data.hand_photos``).
 
     Example:
     >>> source = FolderSource("photos/")                                     # doctest: +SKIP
@@ -455,12 +457,10 @@ def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Seque
     _write_table(out / CROPS_TABLE, rows)
     write_failures(out / FAILURES_FILE, failures)
     if failures:
-        stream = sys.stderr if stream is None else stream
-        print(f"train-static: no hand crop for {len(failures)} of {len(rows)} photos (left out; listed in "
-              f"{out / FAILURES_FILE}):", file=stream)
-        for failure in failures:
-            named = failure["message"].startswith(failure["video"])
-            print(f"  {failure['message'] if named else failure['video'] + ': ' + failure['message']}", file=stream)
+        lines = [failure["message"] if failure["message"].startswith(failure["video"])
+                 else f"{failure['video']}: {failure['message']}" for failure in failures]
+        logger.warning(f"no hand crop for {len(failures)} of {len(rows)} photos (left out; listed in "
+                       f"{out / FAILURES_FILE}):\n  " + "\n  ".join(lines))
     return HandCrops(paths, np.asarray(kept_labels, "int64"), kept_photos, rows, failures, crops_root)
 
 

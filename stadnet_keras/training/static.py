@@ -334,8 +334,8 @@ def _photo_source(source, out, crop_size, photos, cropper, verbose):
     if verbose:
         summary = crops.summary()
         rate = "" if summary["hit_rate"] is None else f", hand found in {summary['hit_rate']:.0%} of the photos"
-        print(f"train-static: {len(crops.paths)} crops of {summary['images']} images ({summary['body']} of a person, "
-              f"{summary['hand']} of a hand alone, {summary['crop']} ready crops{rate}) in {crops.root}", flush=True)
+        logger.info(f"{len(crops.paths)} crops of {summary['images']} images ({summary['body']} of a person, "
+                    f"{summary['hand']} of a hand alone, {summary['crop']} ready crops{rate}) in {crops.root}")
     return FolderSource.from_files(crops.root, source.class_names, crops.paths, crops.labels,
                                    description=source.description), crops
 

@@ -220,7 +220,7 @@ def _photo_folder(root):
     return FolderSource(root)
 
 
-def test_crop_hand_photos_writes_crops_table_and_failures_and_resumes(tmp_path, capsys):
+def test_crop_hand_photos_writes_crops_table_and_failures_and_resumes(tmp_path, caplog):
     source = _photo_folder(tmp_path / "photos")
     out = tmp_path / "run"
     cropper = _ScriptedCropper()
@@ -234,8 +234,9 @@ def test_crop_hand_photos_writes_crops_table_and_failures_and_resumes(tmp_path, 
     failures = read_failures(out / "failures.csv")
     assert [(Path(row["video"]).name, row["label"], row["reason"]) for row in failures] == [
         ("2.jpg", "fist", "no_hand"), ("2.jpg", "palm", "no_hand"), ("broken.jpg", "palm", "error")]
-    err = capsys.readouterr().err
-    assert "no hand crop for 3 of 7 photos" in err and "broken.jpg: could not read the image" in err
+    (warning,) = [record for record in caplog.records if record.name == "stadnet_keras.data.hand_photos"]
+    err = warning.getMessage()
+    assert warning.levelname == "WARNING" and "no hand crop for 3 of 7 photos" in err and "broken.jpg: could not read the image" in err
     assert "2.jpg: MediaPipe found no person and no hand" in err
     with open(out / CROPS_TABLE, newline="") as handle:
         rows = list(csv.DictReader(handle))
