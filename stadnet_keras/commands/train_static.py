@@ -47,7 +47,6 @@ from stadnet_keras.commands.options import (
     add_config_options,
     add_person_option,
     add_progress_option,
-    depth_estimators,
     features_crop_size,
     given_or,
     load_command_config,
@@ -155,7 +154,8 @@ def photo_cropper(args, config, size):
     from stadnet_keras.data.hand_photos import HandPhotoCropper
 
     return HandPhotoCropper(size, args.photos or "auto", backend=config.prepare.backend, person=args.person,
-                            depth_estimators=depth_estimators(args, config), **config.prepare.mediapipe)
+                            depth_weights=given_or(args.depth_weights, config.depth.weights) or None,
+                            **config.prepare.mediapipe)
 
 
 def run(args) -> int:

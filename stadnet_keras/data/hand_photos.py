@@ -258,7 +258,10 @@ class HandPhotoCropper:
         photos: one of :data:`PHOTO_MODES`; ``"crops"`` needs no model.
         backend: pose backend name (:data:`~stadnet_keras.pose.backends.BACKENDS`).
         person: whom to crop when several people are in view (:mod:`stadnet_keras.pose.person`).
-        depth_estimators: ``DepthEstimators`` (``None``: the shipped ones, loaded on first use).
+        depth_weights: the depth estimators' folder (``None``: the shipped ones), loaded on
+            first use unless ``depth_estimators`` are given.
+        depth_estimators: ready ``DepthEstimators`` (they should be those of ``depth_weights``,
+            which the crops table records).
         **backend_options: more backend options (``visibility_threshold``, ...); still-image
             mode is always on.
 
@@ -269,12 +272,13 @@ class HandPhotoCropper:
     """
 
     def __init__(self, size: int = CROP_SIZE, photos: str = "auto", backend: str = "mediapipe", person="center",
-                 depth_estimators=None, **backend_options):
+                 depth_weights=None, depth_estimators=None, **backend_options):
         self.size = check_crop_side(size)
         self.photos = check_photo_mode(photos)
         self.backend_name = str(backend)
         self.person = person
         self.backend_options = {**backend_options, "static_image_mode": True}
+        self.depth_weights = None if depth_weights is None else str(depth_weights)
         self._depth = depth_estimators
         self._extractor = None
 
@@ -292,7 +296,7 @@ class HandPhotoCropper:
         if self._depth is None:
             from stadnet_keras.depth.estimators import load_depth_estimators
 
-            self._depth = load_depth_estimators()
+            self._depth = load_depth_estimators(self.depth_weights)
         return self._depth
 
     def close(self) -> None:
@@ -385,9 +389,9 @@ def _write_table(path: Path, rows) -> None:
     atomic_write_text(path, buffer.getvalue())
 
 
-def _settings(cropper: HandPhotoCropper, depth_weights) -> str:
+def _settings(cropper: HandPhotoCropper) -> str:
     return (f"size={cropper.size} photos={cropper.photos} backend={cropper.backend_name} person={cropper.person} "
-            f"depth={depth_weights or 'shipped'}")
+            f"depth={getattr(cropper, 'depth_weights', None) or 'shipped'}")
 
 
 def _copy(source: Path, target: Path) -> None:
@@ -396,7 +400,7 @@ def _copy(source: Path, target: Path) -> None:
 
 
 def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Sequence[str], root, out,
-                     cropper: HandPhotoCropper, depth_weights=None, progress: bool = True) -> HandCrops:
+                     cropper: HandPhotoCropper, progress: bool = True) -> HandCrops:
     """Crop the hand of every photo into ``out/hand_crops/`` (module docstring), resuming where a run stopped.
 
     Args:
@@ -406,7 +410,6 @@ def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Seque
         root: the photo folder.
         out: the training run's folder (created).
         cropper: a :class:`HandPhotoCropper`.
-        depth_weights: the depth weights folder, only recorded (``None``: the shipped ones).
         progress: a progress bar of the photos on standard error.
 
     Returns:
@@ -420,13 +423,11 @@ def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Seque
     >>> crops.summary()["hit_rate"]                                           # doctest: +SKIP
     0.95
     """
-    from stadnet_keras.data.crops_codec import encode_crop
     from stadnet_keras.progress import progress_bar
-    from stadnet_keras.video import read_image
 
     root, out = Path(root), Path(out)
     crops_root = out / CROPS_FOLDER
-    settings = _settings(cropper, depth_weights)
+    settings = _settings(cropper)
     previous = _read_table(out / CROPS_TABLE)
     rows, paths, kept_labels, kept_photos, failures = [], [], [], [], []
     bar = progress_bar(total=len(photos), unit="photo", desc="train-static: hand crops", enabled=progress)
@@ -439,8 +440,7 @@ def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Seque
             row = previous.pop(name, None)
             if not (row and all(row[key] == value for key, value in stamp.items())
                     and (row["kind"] in ("no_hand", "error") or (crops_root / row["crop"]).is_file())):
-                row = {**_crop_one(path, name, class_names[int(label)], cropper, crops_root, encode_crop, read_image),
-                       **stamp}
+                row = {**_crop_one(path, name, class_names[int(label)], cropper, crops_root), **stamp}
             rows.append(row)
             if row["kind"] in ("no_hand", "error"):
                 failures.append({"video": str(path), "label": class_names[int(label)], "reason":
@@ -464,7 +464,11 @@ def crop_hand_photos(photos: Sequence, labels: Sequence[int], class_names: Seque
     return HandCrops(paths, np.asarray(kept_labels, "int64"), kept_photos, rows, failures, crops_root)
 
 
-def _crop_one(path: Path, name: str, label: str, cropper, crops_root: Path, encode_crop, read_image) -> dict:
+def _crop_one(path: Path, name: str, label: str, cropper, crops_root: Path) -> dict:
+    """The table row of one photo, its crop written to ``crops_root``."""
+    from stadnet_keras.data.crops_codec import encode_crop
+    from stadnet_keras.video import read_image
+
     row = {"photo": name, "label": label, "kind": "", "hand": "", "centre_source": "", "centre_x": "",
            "centre_y": "", "side": "", "angle": "", "crop": "", "message": ""}
     try:

@@ -97,10 +97,11 @@ def test_train_static_builds_the_photo_cropper_for_an_image_folder_only(tmp_path
     photos = tmp_path / "photos"
     photos.mkdir()
     base = ["train-static", str(photos), "--out", str(tmp_path / "out"), "--config", "demo"]
-    assert main(base + ["--person", "left"]) == 0
+    assert main(base + ["--person", "left", "--depth-weights", str(tmp_path / "depth")]) == 0
     assert main(base + ["--photos", "crops"]) == 0
     (args, kwargs), = built  # none for ready crops
     assert args == (75, "auto") and (kwargs["backend"], kwargs["person"]) == ("mediapipe", "left")
+    assert kwargs["depth_weights"] == str(tmp_path / "depth")
     assert [call["photos"] for call in calls] == ["auto", "crops"]
     features = _features(tmp_path / "f.h5", 75)
     assert main(["train-static", str(features), "--out", str(tmp_path / "out"), "--photos", "people"]) == 2
