@@ -271,6 +271,9 @@ class TrainingConfig:
         init_from: a `.keras` head to start from instead of pre-training (transfer: its
             `dynamic_fc` and `dynamic_gesture` are replaced, then the four phases run).
         strategy: `default`, `mirrored` (all local GPUs) or `multi_worker` (`TF_CONFIG`).
+        peer_timeout: `multi_worker` only: seconds a worker waits for the others in one
+            collective step (a gradient all-reduce, a metric read) before it stops with a
+            one-line error naming the lost peer (`null`: for ever, TensorFlow's default).
         checkpoint: checkpoint options.
         jit_compile: XLA compilation of the train step (`null`: Keras' "auto").
         run_eagerly: run the train step eagerly (debugging; tiny models in tests).
@@ -289,6 +292,7 @@ class TrainingConfig:
     train_cnn: bool = False
     init_from: Optional[str] = None
     strategy: str = "default"
+    peer_timeout: Optional[float] = 300.0
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     jit_compile: Optional[bool] = None
     run_eagerly: bool = False
@@ -533,6 +537,7 @@ FIELD_RANGES = {
     "training.phases.all_rnn": _NON_NEGATIVE,
     "training.phases.all": _NON_NEGATIVE,
     "training.verbose": Range(0, 2, note="or auto"),
+    "training.peer_timeout": Range(0, integer=False, open_minimum=True, note="seconds, or null: wait for ever"),
 }
 
 

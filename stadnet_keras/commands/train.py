@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+import sys
 from pathlib import Path
 
 from stadnet_keras.commands.options import PROGRESS_CHOICES, add_config_options, add_progress_option, add_wait_option
@@ -107,10 +108,15 @@ def run(args) -> int:
             config.data.static_detector = detector
             config.data.features = config.data.features or features
             print(f"train: static detector of the embeddings: {detector} (copied into {run_dir})", flush=True)
+    from stadnet_keras.training.strategy import PeerLostError
     from stadnet_keras.training.trainer import train  # after the config: a bad value is reported at once
 
-    result = train(config, run_dir, resume=args.resume, embeddings=args.embeddings, command=command_line(args),
-                   wait=args.wait)
+    try:
+        result = train(config, run_dir, resume=args.resume, embeddings=args.embeddings, command=command_line(args),
+                       wait=args.wait)
+    except PeerLostError as error:
+        print(f"stadnet train: error: {error}", file=sys.stderr, flush=True)
+        return 3
     last = result["history"][-1] if result["history"] else {}
     print(
         f"stadnet train: {run_dir}: {result['epoch']} epochs"

@@ -68,6 +68,7 @@ training:
   train_cnn: false
   init_from: null
   strategy: default
+  peer_timeout: 300          # multi_worker: seconds to wait for a lost worker before a one-line error
   checkpoint:
     save_last: true
     save_best: true

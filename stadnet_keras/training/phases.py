@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import keras
 
 from stadnet_keras.training.compiling import compile_for_fit
+from stadnet_keras.training.strategy import replica_consistent_fit
 
 #: the four transfer phases, in order
 PHASES = ("head", "last_rnn", "all_rnn", "all")
@@ -335,17 +336,18 @@ def fit_phases(
         for callback in callbacks:
             if hasattr(callback, "set_phase"):
                 callback.set_phase(name, index)
-        history = model.fit(
-            train_ds,
-            validation_data=val_ds,
-            epochs=total_end,
-            initial_epoch=begin,
-            callbacks=callbacks + [unlock],
-            steps_per_epoch=steps_per_epoch,
-            validation_steps=validation_steps,
-            shuffle=False,  # datasets are shuffled by the reader
-            verbose=verbose,
-        )
+        with replica_consistent_fit(model, strategy):
+            history = model.fit(
+                train_ds,
+                validation_data=val_ds,
+                epochs=total_end,
+                initial_epoch=begin,
+                callbacks=callbacks + [unlock],
+                steps_per_epoch=steps_per_epoch,
+                validation_steps=validation_steps,
+                shuffle=False,  # datasets are shuffled by the reader
+                verbose=verbose,
+            )
         for offset, epoch in enumerate(history.epoch):
             record = {"epoch": int(epoch), "phase": name}
             record.update({key: float(values[offset]) for key, values in history.history.items()})

@@ -39,9 +39,11 @@ the contract its readers (evaluate, predict, stream, notebooks, benchmarks) shar
 Distribution: `training.strategy` `default`, `mirrored` (`tf.distribute.MirroredStrategy`,
 all local GPUs, also runs on one CPU) or `multi_worker`
 (`tf.distribute.MultiWorkerMirroredStrategy`, cluster from `TF_CONFIG`); models are built,
-loaded and compiled inside `strategy.scope()`, and only the chief writes files
-(:mod:`stadnet_keras.training.strategy`). The random state saved with each checkpoint is
-:mod:`stadnet_keras.training.random_state`'s.
+loaded and compiled inside `strategy.scope()`, every `fit` takes the steps one process
+takes on the same global batch, only the chief writes files, and a lost worker stops the
+others with a one-line :class:`~stadnet_keras.training.strategy.PeerLostError` after
+`training.peer_timeout` at most (:mod:`stadnet_keras.training.strategy`). The random state
+saved with each checkpoint is :mod:`stadnet_keras.training.random_state`'s.
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ from stadnet_keras.training.phases import (
 from stadnet_keras.training.progress import PhaseHeadings, keras_verbosity
 from stadnet_keras.training.random_state import capture_random_state, restore_random_state
 from stadnet_keras.training.run_directory import HISTORY_COLUMNS, RunDirectory, load_keras, read_history
-from stadnet_keras.training.strategy import is_chief, make_strategy
+from stadnet_keras.training.strategy import is_chief, make_strategy, peer_failure
 
 __all__ = ["HISTORY_COLUMNS", "RunRecorder", "TrainingData", "capture_random_state", "is_chief", "load_training_data",
            "make_dataset", "make_strategy", "read_history", "restore_random_state", "schedule_for", "train"]
@@ -271,6 +273,8 @@ def make_dataset(files, indices_per_file, batch_size, classes=None, shuffle=True
         batches = sum(-(-size // int(batch_size)) for size in sizes)
         dataset = dataset.apply(tf.data.experimental.assert_cardinality(batches))
     if strategy_name == "multi_worker":
+        # every worker reads the whole stream (the same seeded order) and keeps its slice of each
+        # batch: the single process's batches, split over the workers (a generator has no files to shard)
         options = tf.data.Options()
         options.experimental_distribute.auto_shard_policy = tf.data.experimental.AutoShardPolicy.DATA
         dataset = dataset.with_options(options)
@@ -496,10 +500,17 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
         config = copy.deepcopy(config)
         items = [embeddings] if isinstance(embeddings, (str, os.PathLike)) else list(embeddings)
         config.data.embeddings = [os.fspath(item) for item in items]
-    strategy = make_strategy(config.training.strategy)
+    peer_timeout = config.training.peer_timeout
+    strategy = make_strategy(config.training.strategy, peer_timeout=peer_timeout)
     chief = is_chief(strategy)  # non-chief workers write nothing: only the chief locks the run
     with OutputLock(run.path, command="train", wait=wait) if chief else contextlib.nullcontext():
-        return _train(config, run, resume, callbacks, command, strategy, chief)
+        try:
+            return _train(config, run, resume, callbacks, command, strategy, chief)
+        except Exception as error:
+            lost = peer_failure(error, strategy, run.path, int((run.state() or {}).get("epoch", 0)), peer_timeout)
+            if lost is None:
+                raise
+            raise lost from error
 
 
 def _train(config: StaDNetConfig, run: RunDirectory, resume: bool, callbacks, command, strategy, chief: bool) -> dict:

@@ -56,6 +56,7 @@ BAD_VALUES = {
     "training.phases.all_rnn": ("-1", "an integer >= 0"),
     "training.phases.all": ("-1", "an integer >= 0"),
     "training.verbose": ("3", "an integer in [0, 2]"),
+    "training.peer_timeout": ("0", "a finite number > 0"),
 }
 
 
