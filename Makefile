@@ -9,7 +9,7 @@ comma := ,
 EXTRAS := mediapipe,dev,notebooks,export,formats
 LOCK := requirements.lock
 
-.PHONY: install lock test test-latest demo train-chalearn train-praxis notebooks bench lint clean
+.PHONY: install lock test test-multi-worker test-latest demo train-chalearn train-praxis notebooks bench lint clean
 
 # Every install goes through the committed lock (pip constraints): make test, make demo
 # and CI get exactly the versions the suite passed with.
@@ -23,9 +23,14 @@ install: $(STAMP)
 
 # The suite runs in parallel (pytest-xdist), one process per core up to TEST_WORKERS; each test
 # file stays in one process (its module fixtures are built once). TEST_WORKERS=0 runs serially.
+# The two-worker training test (tests/training/test_multi_worker.py, about a minute of 2 cores)
+# runs on its own: make test-multi-worker.
 TEST_WORKERS ?= 4
 test: $(STAMP)
-	$(PY) -m pytest -q $(if $(filter 0,$(TEST_WORKERS)),,-n auto --maxprocesses=$(TEST_WORKERS) --dist loadfile) tests
+	$(PY) -m pytest -q -m "not multi_worker" $(if $(filter 0,$(TEST_WORKERS)),,-n auto --maxprocesses=$(TEST_WORKERS) --dist loadfile) tests
+
+test-multi-worker: $(STAMP)
+	$(PY) -m pytest -q -m multi_worker tests/training/test_multi_worker.py
 
 demo: $(STAMP)
 	$(VENV)/bin/stadnet demo --out demo_output
