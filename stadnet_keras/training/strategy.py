@@ -136,12 +136,12 @@ def peer_failure(error, strategy, run_dir, committed: int, peer_timeout=None) ->
         what = (f"a collective step waited training.peer_timeout={peer_timeout:g} s for the other workers"
                 if peer_timeout is not None else "a collective step timed out waiting for the other workers")
     else:
-        what = f"lost worker {', '.join(peers) or 'of the cluster'}" + (f" ({reason})" if reason else "")
+        what = f"worker {', '.join(peers) or 'of the cluster'} is lost" + (f" ({reason})" if reason else "")
     if committed > 0:
         then = f"epochs 0-{committed - 1} are committed: start every worker again with --resume"
     else:
         then = "no epoch was committed: start every worker again"
-    return PeerLostError(f"{run_dir}: multi-worker training {what}; {then}. "
+    return PeerLostError(f"{run_dir}: multi-worker training stopped: {what}; {then}. "
                          f"Received: {type(error).__name__} on /job:{own[0]}/task:{own[1]}")
 
 

@@ -193,7 +193,7 @@ def test_a_killed_worker_stops_the_survivor_with_one_line_and_a_resumable_run(in
     assert "Traceback" not in interrupted["stderr"]
     # the reset connection or the stopped heartbeats, whichever TensorFlow notices first
     assert re.fullmatch(
-        re.escape(f"stadnet train: error: {interrupted['run_dir']}: multi-worker training lost worker /job:worker/task:1 ")
+        re.escape(f"stadnet train: error: {interrupted['run_dir']}: multi-worker training stopped: worker /job:worker/task:1 is lost ")
         + r"\((its connection was reset|it stopped sending heartbeats|its connection was closed)\); "
         + re.escape(f"epochs 0-{KILL_AFTER - 1} are committed: start every worker again with --resume. Received: ")
         + r"(Unavailable|Aborted|Cancelled)Error on /job:worker/task:0", lines[-1]), interrupted["stderr"][-2000:]
@@ -256,6 +256,6 @@ def test_a_stuck_worker_stops_the_others_after_the_peer_timeout(embeddings, tmp_
         workers.kill()
     lines = [line for line in workers.stderr(0).splitlines() if line.strip()]
     assert code == 3 and "Traceback" not in workers.stderr(0), workers.stderr(0)[-2000:]
-    assert lines[-1] == (f"stadnet train: error: {run_dir}: multi-worker training a collective step waited "
+    assert lines[-1] == (f"stadnet train: error: {run_dir}: multi-worker training stopped: a collective step waited "
                          "training.peer_timeout=5 s for the other workers; epochs 0-0 are committed: start every "
                          "worker again with --resume. Received: DeadlineExceededError on /job:worker/task:0")

@@ -110,17 +110,17 @@ def test_peer_failures_become_one_line():
         "/job:worker/replica:0/task:1 while calling /tensorflow.WorkerService/RecvBuf"))
     lost = peer_failure(reset, FakeStrategy(), "runs/x", committed=3)
     assert isinstance(lost, PeerLostError) and "\n" not in str(lost)
-    assert str(lost) == ("runs/x: multi-worker training lost worker /job:worker/task:1 (its connection was reset); "
+    assert str(lost) == ("runs/x: multi-worker training stopped: worker /job:worker/task:1 is lost (its connection was reset); "
                          "epochs 0-2 are committed: start every worker again with --resume. "
                          "Received: UnavailableError on /job:worker/task:0")
     stopped = tf.errors.UnavailableError(None, None, (
         "Collective ops is aborted by: Error reported from /job:worker/task:1: The following tasks are unhealthy "
         "(stopped sending heartbeats):\n/job:worker/replica:0/task:1\nThe tasks have crashed."))
-    assert "lost worker /job:worker/task:1 (it stopped sending heartbeats);" in str(
+    assert "stopped: worker /job:worker/task:1 is lost (it stopped sending heartbeats);" in str(
         peer_failure(stopped, FakeStrategy(), "runs/x", committed=1))
     timeout = tf.errors.DeadlineExceededError(None, None, "Collective has timed out during execution.")
     assert str(peer_failure(timeout, FakeStrategy(), "runs/x", committed=0, peer_timeout=30)) == (
-        "runs/x: multi-worker training a collective step waited training.peer_timeout=30 s for the other workers; "
+        "runs/x: multi-worker training stopped: a collective step waited training.peer_timeout=30 s for the other workers; "
         "no epoch was committed: start every worker again. Received: DeadlineExceededError on /job:worker/task:0")
     # other errors, and any error of a single process, stay what they are
     assert peer_failure(ValueError("bad"), FakeStrategy(), "runs/x", committed=1) is None
