@@ -1,4 +1,4 @@
-"""``stadnet prepare``: videos (+ pose) -> features HDF5, parallel, shardable, resumable (§6).
+"""A whole ``stadnet prepare`` run: videos (+ pose) -> features HDF5, parallel, shardable, resumable (§6).
 
 This module runs the whole set (:func:`prepare_dataset`); each job of a run has its module:
 
@@ -68,9 +68,9 @@ Example:
 from __future__ import annotations
 
 import dataclasses
+import logging
 import os
 import shutil
-import sys
 import time
 from collections import Counter
 from functools import partial
@@ -86,7 +86,10 @@ from stadnet_keras.data.provenance import output_attributes, preparation_setting
 from stadnet_keras.data.records import VideoRecord, check_unique
 from stadnet_keras.data.shards import shard_path, shard_records
 from stadnet_keras.failures import default_failures_path, write_failures
+from stadnet_keras.progress import progress_bar
 from stadnet_keras.workers import longest_first, resolve_workers, run_in_workers, threads_per_worker
+
+logger = logging.getLogger(__name__)
 
 
 def _size(count: float) -> str:
@@ -181,7 +184,7 @@ def prepare_dataset(
             existing ``OUT`` is replaced, not reused).
         failures_path: CSV of the failures (default :func:`~stadnet_keras.failures.default_failures_path`).
         description: data-source description stored in the file's ``config`` attribute.
-        progress: show a tqdm bar (videos/s, ETA).
+        progress: show a progress bar on stderr (videos/s, ETA; :func:`~stadnet_keras.progress.progress_bar`).
         on_video_done: called in this process with the count of videos finished so far
             (done or failed) after each one is in the store (tests use it to interrupt a run).
         keep_parts: keep the part files (and ``OUT.parts``) after they are in the output.
@@ -224,9 +227,9 @@ def prepare_dataset(
 def _report_changed(changed: Sequence[str]) -> None:
     """Say which videos are prepared again because their file changed (at most five named)."""
     for video in list(changed)[:5]:
-        print(f"prepare: video {video} changed since it was prepared (size/mtime); preparing it again", file=sys.stderr)
+        logger.warning(f"video {video} changed since it was prepared (size/mtime); preparing it again")
     if len(changed) > 5:
-        print(f"prepare: ... and {len(changed) - 5} more changed videos, prepared again", file=sys.stderr)
+        logger.warning(f"... and {len(changed) - 5} more changed videos, prepared again")
 
 
 def _prepare_locked(records, out: Path, class_names, config: PreparationConfig, workers, shard, depth_estimators,
@@ -293,10 +296,7 @@ def _prepare_locked(records, out: Path, class_names, config: PreparationConfig, 
         threads = threads_per_worker(workers) if workers > 1 else None
         bar = None
         if progress and todo:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(todo), unit="video", desc=f"prepare ({workers} worker{'s' if workers > 1 else ''})",
-                       dynamic_ncols=True)
+            bar = progress_bar(total=len(todo), unit="video", desc=f"prepare ({workers} worker{'s' if workers > 1 else ''})")
         finished = 0
         done = 0
         last_video = time.perf_counter()

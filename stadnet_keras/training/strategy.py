@@ -1,5 +1,6 @@
-"""The ``tf.distribute`` strategy of a training run, which worker writes its files, a ``fit``
-on several replicas that takes the steps one process takes, and a lost worker as one line.
+"""The ``tf.distribute`` strategy of a training run, its chief, fits on N replicas equal to one process's.
+
+Also: a lost worker as one line (:class:`PeerLostError`).
 
 ``training.strategy``: ``default`` (no distribution), ``mirrored``
 (``tf.distribute.MirroredStrategy``, all local GPUs, also runs on one CPU) or
@@ -100,14 +101,15 @@ _REASONS = (
 )
 
 
-def peer_failure(error, strategy, run_dir, committed: int, peer_timeout=None) -> PeerLostError | None:
+def peer_failure(error, strategy, run_dir, committed, peer_timeout=None) -> PeerLostError | None:
     """The :class:`PeerLostError` a collective op's failure means, or None for any other error.
 
     Args:
         error: the exception raised by `fit` (or by a metric read between steps).
         strategy: the run's strategy; only a multi-worker one loses peers.
         run_dir: the run directory (named in the message).
-        committed: epochs committed in the run directory (resumable).
+        committed: epochs committed in the run directory (resumable), or a callable returning
+            them (called only for a lost peer).
         peer_timeout: `training.peer_timeout` (named when the step timed out).
 
     Example:
@@ -127,6 +129,7 @@ def peer_failure(error, strategy, run_dir, committed: int, peer_timeout=None) ->
                   tf.errors.CancelledError)
     if not isinstance(error, lost_kinds) or not _is_multi_worker(strategy):
         return None
+    committed = int(committed() if callable(committed) else committed)
     message = str(getattr(error, "message", error))
     resolver = strategy.cluster_resolver
     own = (str(resolver.task_type), str(resolver.task_id))

@@ -1,6 +1,6 @@
 """Train the StaDNet head on an embeddings file: pre-training, transfer, four phases.
 
-`train(config, run_dir)` runs the paper's schedule (§8-§9, DESIGN §6) on precomputed
+`train(config, run_dir)` runs the paper's schedule (§8-§9, ``docs/architecture.md#training``) on precomputed
 hand embeddings (`stadnet embed`):
 
 1. `pretrain` (optional): the head with `top_k` outputs (47) on the training samples of
@@ -507,7 +507,7 @@ def train(config: StaDNetConfig, run_dir, resume: bool = False, embeddings=None,
         try:
             return _train(config, run, resume, callbacks, command, strategy, chief)
         except Exception as error:
-            lost = peer_failure(error, strategy, run.path, int((run.state() or {}).get("epoch", 0)), peer_timeout)
+            lost = peer_failure(error, strategy, run.path, lambda: (run.state() or {}).get("epoch", 0), peer_timeout)
             if lost is None:
                 raise
             raise lost from error

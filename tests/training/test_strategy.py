@@ -119,11 +119,11 @@ def test_peer_failures_become_one_line():
     assert "stopped: worker /job:worker/task:1 is lost (it stopped sending heartbeats);" in str(
         peer_failure(stopped, FakeStrategy(), "runs/x", committed=1))
     timeout = tf.errors.DeadlineExceededError(None, None, "Collective has timed out during execution.")
-    assert str(peer_failure(timeout, FakeStrategy(), "runs/x", committed=0, peer_timeout=30)) == (
+    assert str(peer_failure(timeout, FakeStrategy(), "runs/x", committed=lambda: 0, peer_timeout=30)) == (
         "runs/x: multi-worker training stopped: a collective step waited training.peer_timeout=30 s for the other workers; "
         "no epoch was committed: start every worker again. Received: DeadlineExceededError on /job:worker/task:0")
     # other errors, and any error of a single process, stay what they are
-    assert peer_failure(ValueError("bad"), FakeStrategy(), "runs/x", committed=1) is None
+    assert peer_failure(ValueError("bad"), FakeStrategy(), "runs/x", committed=lambda: 1 / 0) is None  # not read
     assert peer_failure(reset, tf.distribute.get_strategy(), "runs/x", committed=1) is None
 
 
