@@ -190,7 +190,7 @@ def test_a_killed_worker_stops_the_survivor_with_one_line_and_a_resumable_run(in
     lines = [line for line in interrupted["stderr"].splitlines() if line.strip()]
     assert interrupted["code"] == 3, interrupted["stderr"][-2000:]
     assert interrupted["seconds"] < DETECTION_LIMIT
-    assert "Traceback" not in interrupted["stderr"]
+    assert all(line.startswith("stadnet train: ") for line in lines), lines  # no traceback, no native log lines
     # the reset connection or the stopped heartbeats, whichever TensorFlow notices first
     assert re.fullmatch(
         re.escape(f"stadnet train: error: {interrupted['run_dir']}: multi-worker training stopped: worker /job:worker/task:1 is lost ")
@@ -230,16 +230,26 @@ def test_the_resumed_two_worker_run_equals_one_process(resumed, single, interrup
 STALLED_WORKER = r"""
 import json, os, sys, time
 from stadnet_keras.cli import main
-from stadnet_keras.training.trainer import RunRecorder
+from stadnet_keras.commands import train as train_command
 
-if json.loads(os.environ["TF_CONFIG"])["task"]["index"] == 1:
+run = train_command.run
+
+
+def stalled_run(args):
+    from stadnet_keras.training.trainer import RunRecorder  # TensorFlow after the command's quiet logs, as stadnet's
+
     record = RunRecorder.on_epoch_end
 
     def stalled(self, epoch, logs=None):
         record(self, epoch, logs)
         time.sleep(600)
 
-    RunRecorder.on_epoch_end = stalled
+    if json.loads(os.environ["TF_CONFIG"])["task"]["index"] == 1:
+        RunRecorder.on_epoch_end = stalled
+    return run(args)
+
+
+train_command.run = stalled_run
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -255,7 +265,7 @@ def test_a_stuck_worker_stops_the_others_after_the_peer_timeout(embeddings, tmp_
     finally:
         workers.kill()
     lines = [line for line in workers.stderr(0).splitlines() if line.strip()]
-    assert code == 3 and "Traceback" not in workers.stderr(0), workers.stderr(0)[-2000:]
+    assert code == 3 and all(line.startswith("stadnet train: ") for line in lines), workers.stderr(0)[-2000:]
     assert lines[-1] == (f"stadnet train: error: {run_dir}: multi-worker training stopped: a collective step waited "
                          "training.peer_timeout=5 s for the other workers; epochs 0-0 are committed: start every "
                          "worker again with --resume. Received: DeadlineExceededError on /job:worker/task:0")
