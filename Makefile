@@ -23,7 +23,7 @@ install: $(STAMP)
 
 # The suite runs in parallel (pytest-xdist), one process per core up to TEST_WORKERS; each test
 # file stays in one process (its module fixtures are built once). TEST_WORKERS=0 runs serially.
-# The two-worker training test (tests/training/test_multi_worker.py, about a minute of 2 cores)
+# The two-worker training test (tests/training/test_multi_worker.py, about 80 s of CPU)
 # runs on its own: make test-multi-worker.
 TEST_WORKERS ?= 4
 test: $(STAMP)

@@ -36,7 +36,7 @@ from stadnet_keras.training.trainer import train
 from tests.conftest import PROJECT_ROOT
 from tests.training.test_trainer import TINY, write_embeddings
 
-pytestmark = [pytest.mark.slow, pytest.mark.multi_worker]  # `make test-multi-worker`, not `make test`: about a minute
+pytestmark = [pytest.mark.slow, pytest.mark.multi_worker]  # `make test-multi-worker`, not `make test`: about 80 s of CPU
 
 GLOBAL_BATCH = 6  # 18 training and 6 validation samples (pre-training: 12 and 3): full batches, 3 per worker
 OVERRIDES = [item for item in TINY if not item.startswith(("training.batch_size", "training.run_eagerly",
