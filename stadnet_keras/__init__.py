@@ -9,10 +9,13 @@ Example:
 >>> head = build_stadnet_head(num_classes=249)     # doctest: +SKIP
 
 The public names below are imported lazily, so ``import stadnet_keras`` does not start
-TensorFlow until a model is asked for.
+TensorFlow until a model is asked for. It does register every Keras class of the package
+(package ``"stadnet_keras"``) as soon as Keras is imported, before or after it, so
+``import keras, stadnet_keras`` is all ``keras.saving.load_model`` needs for any file the
+package saves (:data:`SERIALIZABLE_MODULES`).
 """
 
-from stadnet_keras.exports import lazy_exports
+from stadnet_keras.exports import import_with, lazy_exports
 
 __version__ = "0.1.0"
 
@@ -36,5 +39,9 @@ _PUBLIC = {
     "StreamRecognizer": "stadnet_keras.inference",
 }
 
+#: the modules whose classes are ``keras.saving.register_keras_serializable(package="stadnet_keras")``
+SERIALIZABLE_MODULES = ("stadnet_keras.models", "stadnet_keras.training.compiling")
+
 __getattr__, __dir__, _names = lazy_exports(__name__, _PUBLIC)
 __all__ = _names + ["__version__"]
+import_with("keras", SERIALIZABLE_MODULES)
