@@ -6,9 +6,12 @@
 - :class:`StaDNetHead` (:func:`build_stadnet_head`) — the same dynamic part on
   precomputed embeddings.
 - :func:`load_weights_by_name`, :func:`replace_classifier` — weight transfer.
+- :class:`Preset`, :func:`save_preset` (:mod:`.presets`) — a trained model as one folder
+  that ``StaDNetHead.from_preset`` / ``StaDNet.from_preset`` load.
 
 Importing this package registers the custom layers (package ``"stadnet_keras"``), which
-``keras.saving.load_model(..., safe_mode=True)`` needs.
+``keras.saving.load_model(..., safe_mode=True)`` needs; ``import stadnet_keras`` does it as
+soon as Keras is imported.
 """
 
 from stadnet_keras.models.stadnet import (
@@ -23,6 +26,7 @@ from stadnet_keras.models.stadnet import (
     load_weights_by_name,
     replace_classifier,
 )
+from stadnet_keras.models.presets import Preset, save_preset
 from stadnet_keras.models.static_detector import (
     STATIC_CLASSES,
     StaticDetector,
@@ -36,6 +40,7 @@ __all__ = [
     "FrameMask",
     "FramePresence",
     "PoseNormalization",
+    "Preset",
     "StaDNet",
     "StaDNetHead",
     "StaticDetector",
@@ -44,5 +49,6 @@ __all__ = [
     "build_static_detector",
     "load_weights_by_name",
     "replace_classifier",
+    "save_preset",
     "static_class_names",
 ]

@@ -301,6 +301,46 @@ class _DynamicModel(keras.Model):
     def from_config(cls, config):
         return cls(**config)
 
+    @classmethod
+    def from_preset(cls, preset, **overrides):
+        """The model of a preset folder or ``.zip`` (:mod:`stadnet_keras.models.presets`), read locally.
+
+        ``StaDNetHead.from_preset`` returns the preset's head; ``StaDNet.from_preset`` the
+        full model around its static detector (``**overrides`` as in :meth:`StaDNet.from_head`).
+
+        Example:
+        ```python
+        head = StaDNetHead.from_preset("exports/head.preset")
+        full = StaDNet.from_preset("exports/head.preset", sequence_length=None)
+        ```
+        """
+        from stadnet_keras.models.presets import load_preset_model
+
+        return load_preset_model(cls, preset, **overrides)
+
+    def save_to_preset(self, preset, static_detector=None, class_names=None, layout="paper", depth_estimators=None,
+                       metadata=None):
+        """Write the model as a preset that :meth:`from_preset` loads (:func:`~stadnet_keras.models.presets.save_preset`).
+
+        Args:
+            preset: the folder to write, or a ``.zip`` file.
+            static_detector: the detector the head's embeddings come from (a full model's
+                own by default; a head without one gives a head-only preset).
+            class_names: dynamic class names (default ``"0"``, ``"1"``, ...).
+            layout: the 97-d layout of the pose vectors (``"paper"`` or ``"released"``).
+            depth_estimators: ``DepthEstimators`` or their folder, carried in ``depth/``.
+            metadata: more ``metadata.json`` entries (``source``, ``training_data``, ``metrics``).
+
+        Example:
+        ```python
+        head.save_to_preset("presets/mine", static_detector=detector, class_names=names)
+        ```
+        """
+        from stadnet_keras.models.presets import save_preset
+
+        return save_preset(preset, self, static_detector=static_detector, class_names=class_names, layout=layout,
+                           depth_estimators=depth_estimators, metadata=metadata)
+
 
 def _dynamic_layers(inputs, mask, arguments, rnn_units):
     left_embedding, right_embedding, pose = inputs
@@ -493,6 +533,16 @@ class StaDNet(_DynamicModel):
     def static_detector(self):
         """The static detector inside the ``static_detector`` layer."""
         return self.get_layer("static_detector").layer
+
+    def to_head(self) -> StaDNetHead:
+        """The :class:`StaDNetHead` of this model: same arguments, its dynamic layers' weights (copied by name).
+
+        What :meth:`from_head` started from: ``StaDNet.from_head(full.to_head(), full.static_detector)``
+        computes what ``full`` does.
+        """
+        head = StaDNetHead(embedding_dim=int(self.static_detector.get_layer("embedding").units), **self.dynamic_config())
+        load_weights_by_name(head, self, exclude=("static_detector",))
+        return head
 
     def get_config(self):
         return {"name": self.name, "trainable": self.trainable,

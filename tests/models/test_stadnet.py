@@ -424,6 +424,26 @@ def test_masked_head_becomes_a_masked_full_model_with_the_same_predictions(detec
     assert_save_load_round_trip(full, videos, directory=tmp_path)
 
 
+def test_copying_a_model_the_supported_way_keeps_its_class_and_predictions(detector):
+    """README: `type(model).from_config(model.get_config())` + weights copies a head or a full model;
+    `keras.models.clone_model` rebuilds any functional subclass as a plain `Functional` (Keras'
+    behaviour, keras-hub's models too), losing the class and its attributes."""
+    from stadnet_keras.models.stadnet import StaDNet
+
+    keras.utils.set_random_seed(7)
+    head = head_model(cell="gru")
+    randomise(head, seed=5)
+    full = StaDNet.from_head(head, detector)
+    for model, inputs in ((head, head_inputs(2, seed=2)), (full, random_videos(1, STEPS, seed=5))):
+        copy = type(model).from_config(model.get_config())
+        copy.set_weights(model.get_weights())
+        assert type(copy) is type(model) and copy.get_config() == model.get_config() and copy.cell == "gru"
+        assert_outputs_equal(predict(model, inputs), predict(copy, inputs))
+        assert all(a is not b for a, b in zip(copy.weights, model.weights))  # independent variables
+    cloned = keras.models.clone_model(head)
+    assert type(cloned).__name__ == "Functional" and not hasattr(cloned, "cell")
+
+
 def test_from_head_refuses_a_detector_of_another_embedding_width(detector):
     from stadnet_keras.models.stadnet import StaDNet
 
