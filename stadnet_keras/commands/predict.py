@@ -43,7 +43,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="any video file OpenCV reads (any resolution and frame rate), or a folder of videos (a batch)")
     parser.add_argument("more_videos", nargs="*", default=[], metavar="VIDEO",
                         help="more videos or folders: a batch, one JSON line per video")
-    parser.add_argument("--run", required=True, help="training run directory (head.keras, static_detector.keras, ...)")
+    parser.add_argument("--run", required=True,
+                        help="training run directory (head.keras, static_detector.keras, ...) or a preset folder / .zip")
     parser.add_argument("--pose-dir", default=None,
                         help="this video's pose from another tool: OpenPose JSON folder, MMPose or MediaPipe JSON, .pose file "
                              "(else MediaPipe Holistic runs)")

@@ -90,7 +90,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
     defaults = SpottingConfig()
     parser.add_argument("--source", required=True, help="camera index (0, 1, ...) or a video file")
-    parser.add_argument("--run", required=True, help="training run directory (head.keras, static_detector.keras, ...)")
+    parser.add_argument("--run", required=True,
+                        help="training run directory (head.keras, static_detector.keras, ...) or a preset folder / .zip")
     parser.add_argument("--render", default=None, help="write an overlay video (.webm plays in browsers; .mp4 / .avi also work)")
     parser.add_argument("--jsonl", default=None, help="write frame and gesture records as JSON lines")
     parser.add_argument("--pose-dir", default=None,

@@ -266,7 +266,7 @@ class StreamRecognizer:
     def from_run(cls, run_dir, fps: float, frame_height: int, spotting=None, backend="mediapipe",
                  depth_estimators=None, top_k: int = 5, filter_kwargs=None, keep_images: bool = True,
                  warm_up: bool = True, person="center", incremental: bool = True) -> "StreamRecognizer":
-        """A recognizer from a training run directory (``head.keras``, ``static_detector.keras``, …).
+        """A recognizer from a training run directory (``head.keras``, ``static_detector.keras``, …) or a preset.
 
         Args:
             run_dir: the run directory.
@@ -275,7 +275,7 @@ class StreamRecognizer:
             spotting: a :class:`SpottingConfig`.
             backend: a pose backend name (``"mediapipe"``), a backend object, or ``None``
                 (keypoints always given to :meth:`push`).
-            depth_estimators: depth estimators (default: the shipped ones).
+            depth_estimators: depth estimators (default: a preset's own, else the shipped ones).
             top_k: dynamic gestures listed per event.
             filter_kwargs: skeleton-filter parameters.
             keep_images: keep frames in the results (rendering).
@@ -287,6 +287,7 @@ class StreamRecognizer:
         from stadnet_keras.inference.offline import load_run
 
         artifacts = load_run(run_dir)
+        depth_estimators = artifacts.depth_estimators if depth_estimators is None else depth_estimators
         if depth_estimators is None:
             from stadnet_keras.depth.estimators import load_depth_estimators
 

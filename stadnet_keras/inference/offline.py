@@ -47,18 +47,22 @@ class RunArtifacts:
     crop_size: int
     layout: str
     run_dir: Path
+    #: the preset's depth estimators; None for a run directory (the caller's, else the shipped ones)
+    depth_estimators: object = None
 
 
 def load_run(run_dir) -> RunArtifacts:
-    """Load the head, the static detector and the metadata of a training run.
+    """Load the head, the static detector and the metadata of a training run or a preset.
 
-    Everything is read through :class:`~stadnet_keras.training.run_directory.RunDirectory`:
-    the head in its one fallback order (``head.keras``, ``checkpoints/best.keras``,
-    ``checkpoints/last.keras``), the detector (``static_detector.keras``, else the file
-    ``data.json`` names), ``class_names.json`` and the ``layout`` of ``data.json``.
+    Everything is read through :func:`~stadnet_keras.training.run_directory.open_run`: for
+    a run, :class:`~stadnet_keras.training.run_directory.RunDirectory` (the head in its one
+    fallback order ``head.keras``, ``checkpoints/best.keras``, ``checkpoints/last.keras``,
+    the detector ``static_detector.keras`` else the file ``data.json`` names,
+    ``class_names.json`` and the ``layout`` of ``data.json``); for a preset folder or
+    ``.zip``, :class:`~stadnet_keras.models.presets.Preset` (its depth estimators too).
 
     Args:
-        run_dir: a directory written by ``stadnet train``.
+        run_dir: a directory written by ``stadnet train``, or a preset.
 
     Returns:
         A :class:`RunArtifacts`.
@@ -67,9 +71,9 @@ def load_run(run_dir) -> RunArtifacts:
         ValueError: one line naming the run and the missing piece.
     """
     from stadnet_keras.models.static_detector import static_class_names
-    from stadnet_keras.training.run_directory import RunDirectory
+    from stadnet_keras.training.run_directory import open_run
 
-    run = RunDirectory(run_dir)
+    run = open_run(run_dir)
     head = run.load_head()
     detector = run.load_static_detector()
     return RunArtifacts(
@@ -81,6 +85,7 @@ def load_run(run_dir) -> RunArtifacts:
         crop_size=int(detector.input_shape[1]),
         layout=run.layout(),
         run_dir=run.path,
+        depth_estimators=run.depth_estimators(),
     )
 
 
@@ -141,13 +146,14 @@ class Recognizer:
 
     @classmethod
     def from_run(cls, run_dir, backend: str = "mediapipe", depth_estimators=None, person=DEFAULT_PERSON) -> "Recognizer":
-        """A recognizer from a training run directory (full model rebuilt from the head); ``person`` as above."""
+        """A recognizer from a training run directory or a preset (full model rebuilt from the head); ``person``
+        as above; ``depth_estimators`` default: a preset's own, else the shipped ones."""
         artifacts = load_run(run_dir)
         return cls(
             full_model_from_run(artifacts),
             artifacts.class_names,
             artifacts.static_class_names,
-            depth_estimators=depth_estimators,
+            depth_estimators=artifacts.depth_estimators if depth_estimators is None else depth_estimators,
             backend=backend,
             layout=artifacts.layout,
             static_detector=artifacts.static_detector,

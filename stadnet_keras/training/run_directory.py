@@ -205,9 +205,7 @@ def load_keras(path, what: str = "model", kind: str | None = None, compile: bool
     Example:
     >>> head = load_keras("RUN/head.keras", "head", kind="head")   # doctest: +SKIP
     """
-    import keras
-
-    import stadnet_keras.models  # noqa: F401  (registers the custom layers for safe_mode loading)
+    import keras  # importing it registers the package's classes (stadnet_keras.SERIALIZABLE_MODULES)
 
     path = Path(path)
     if not path.is_file():
@@ -227,6 +225,24 @@ def load_keras(path, what: str = "model", kind: str | None = None, compile: bool
 
 def _load_keras(path, what: str = "model", kind: str | None = None):
     return load_keras(path, what, kind)
+
+
+def open_run(path):
+    """The reader of `--run PATH`: a :class:`RunDirectory`, or for a preset folder or `.zip`
+    (:func:`stadnet_keras.models.presets.is_preset`) a :class:`~stadnet_keras.models.presets.Preset`.
+
+    Both give `load_head()`, `load_static_detector()`, `class_names(num_classes)`, `layout()`,
+    `depth_estimators()`, `depth_weights()`, `source()`, `model_files()`, `model_metadata()`
+    and `path`, so inference and export take either.
+
+    Example:
+    >>> run = open_run("exports/head.preset")   # doctest: +SKIP
+    >>> run.load_head().num_classes             # doctest: +SKIP
+    4
+    """
+    from stadnet_keras.models.presets import Preset, is_preset
+
+    return Preset(path) if is_preset(path) else RunDirectory(path)
 
 
 def _link_or_copy(source, path) -> Path:
@@ -457,6 +473,61 @@ class RunDirectory:
         """`run.json`: seed, package `version`, `git_commit`, `started`, `command`, `strategy`,
         `replicas`, `resumed` (a list of `{at, epoch, command}`)."""
         return read_json(self._existing(self.RUN_INFO, "the run's seed, version and git commit"), "run.json")
+
+    def source(self) -> dict:
+        """Where a model of the run came from, for a model card or preset: `path`, `seed`, `git_commit`,
+        `trained_with` (package version), `started`, `command` (None where `run.json` has none)."""
+        info = self.provenance() if self.file(self.RUN_INFO).is_file() else {}
+        return {"path": str(self.path.resolve()), "seed": info.get("seed"), "git_commit": info.get("git_commit"),
+                "trained_with": info.get("version"), "started": info.get("started"), "command": info.get("command")}
+
+    def model_files(self) -> dict:
+        """`{"head": path, "static_detector": path}`: the files the run's models are read from."""
+        return {"head": self.model_path(), "static_detector": self.static_detector_path()}
+
+    def model_metadata(self) -> dict:
+        """What a preset says about the run: `source` (:meth:`source`), `training_data` (`data.json`:
+        the files, sizes, layout, and the data's `dataset` / `synthetic` / `split_scheme`) and
+        `metrics` (each `evaluation/<split>/metrics.json`'s scalars, the last `history.csv` row)."""
+        data = self.data(required=False)
+        attributes = data.get("attributes") or {}
+        keys = ("embeddings", "features", "num_classes", "sequence_length", "embedding_dim", "pose_dim", "layout",
+                "train_split", "valid_source", "train_samples", "valid_samples")
+        training_data = {key: data[key] for key in keys if key in data}
+        training_data.update({key: attributes[key] for key in ("dataset", "synthetic", "split_scheme") if key in attributes})
+        scalars = ("num_samples", "num_classes", "top1_accuracy", "top5_accuracy", "mean_class_accuracy",
+                   "thresholded_accuracy", "threshold", "dataset", "split_scheme", "synthetic")
+        evaluation = {}
+        folder = self.path / self.EVALUATION
+        for path in sorted(folder.glob("*/metrics.json")) if folder.is_dir() else []:
+            report = read_json(path, "evaluation metrics.json")
+            if isinstance(report, dict):
+                evaluation[path.parent.name] = {key: report[key] for key in scalars if key in report}
+        history = self.history()
+        return {"source": self.source(), "training_data": training_data,
+                "metrics": {"evaluation": evaluation, "last_epoch": history[-1] if history else None}}
+
+    def depth_weights(self) -> Path | None:
+        """The depth-estimator folder the run's data were prepared with (`data.json`'s preparation
+        settings, `depth_weights`), or None for the shipped ones.
+
+        Raises:
+            ValueError: the folder recorded no longer exists.
+        """
+        settings = ((self.data(required=False).get("attributes") or {}).get("config") or {}).get("prepare") or {}
+        recorded = settings.get("depth_weights")
+        if not recorded:
+            return None
+        folder = Path(str(recorded)).expanduser()
+        if not folder.is_dir():
+            raise ValueError(f"{self.file(self.DATA)}: the run's data were prepared with the depth estimators in "
+                             f"{folder}, which no longer exists (copy that folder back). Received: a missing folder")
+        return folder
+
+    def depth_estimators(self):
+        """None: a run directory holds no depth estimators; readers use their own (`--depth-weights`,
+        `depth.weights`, else the shipped ones). A preset's reader returns its own (:func:`open_run`)."""
+        return None
 
     def state(self) -> dict | None:
         """The committed state (`phase`, `phase_index`, `epoch`, `transferred`, `best`, `finished`, ...), or None.

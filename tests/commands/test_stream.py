@@ -87,3 +87,26 @@ def test_realtime_with_drops_counts_every_frame_as_recorded_or_dropped(small_run
     sources = [record.get("source_frame", record["frame"]) for record in frames]
     assert sources == sorted(set(sources)) and sources[-1] == read - 1  # in order, the newest frame kept
     assert (f"({dropped} dropped)" in captured.err) == (dropped > 0)
+
+
+def test_a_preset_streams_like_its_run_with_its_own_depth_estimators(small_run, tmp_path, capsys):
+    """`--run PRESET` without `--depth-weights`: the preset's depth estimators (the run's tiny ones here)."""
+    from stadnet_keras.cli import main as cli_main
+    from stadnet_keras.depth.estimators import default_weights_directory
+    from stadnet_keras.models.presets import save_preset
+    from tests.run_helpers import CLASS_NAMES
+
+    preset = save_preset(tmp_path / "tiny.preset", small_run["head"], static_detector=small_run["detector"],
+                         class_names=CLASS_NAMES, depth_estimators=small_run["depth_dir"])
+    from_run, from_preset = tmp_path / "run.jsonl", tmp_path / "preset.jsonl"
+    assert _stream_command(small_run, from_run, "--no-pipeline") == 0
+    assert cli_main(["stream", "--source", str(small_run["video"]), "--pose-dir", str(small_run["pose_dir"]),
+                     "--run", str(preset), "--jsonl", str(from_preset), "--no-progress", "--no-pipeline"]) == 0
+    records = _records(from_preset)
+    assert records == _records(from_run) and sum(record["type"] == "gesture" for record in records) == 1
+    shipped = tmp_path / "shipped.jsonl"  # not vacuous: other depth estimators give other records
+    assert cli_main(["stream", "--source", str(small_run["video"]), "--pose-dir", str(small_run["pose_dir"]),
+                     "--run", str(preset), "--depth-weights", str(default_weights_directory()), "--jsonl", str(shipped),
+                     "--no-progress", "--no-pipeline"]) == 0
+    capsys.readouterr()
+    assert _records(shipped) != records

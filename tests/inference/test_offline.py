@@ -133,6 +133,29 @@ def test_full_model_without_config_yaml_comes_from_the_head_config(setup, tmp_pa
     assert full.get_layer("dynamic_fc").units == 8
 
 
+def test_predict_with_a_preset_equals_predict_with_its_run(setup, tmp_path, capsys):
+    """`stadnet export --format preset`, then `predict --run PRESET`: the same JSON as `--run RUN` (the run
+    is read with the shipped depth estimators, the preset carries a copy of them)."""
+    import shutil
+
+    arguments = [str(setup["video"]), "--pose-dir", str(setup["pose_dir"]), "--top-k", "4"]
+    assert cli_main(["export", "--run", str(setup["run"]["run"]), "--format", "preset", "--out", str(tmp_path),
+                     "--no-verify"]) == 0
+    preset = tmp_path / "head.preset"
+    assert str(preset) in capsys.readouterr().out
+    results = {}
+    for name, run in (("run", setup["run"]["run"]), ("preset", preset)):
+        assert cli_main(["predict", *arguments, "--run", str(run)]) == 0
+        results[name] = json.loads(capsys.readouterr().out)
+        assert results[name].pop("timing_ms")["total"] > 0  # wall-clock times: never equal
+    assert results["preset"] == results["run"] and len(results["run"]["dynamic"]) == 4
+    (preset / "static_detector.weights.h5").unlink()  # a damaged preset: one line, exit 2
+    assert cli_main(["predict", *arguments, "--run", str(preset)]) == 2
+    error = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(error) == 1 and "no static_detector.weights.h5" in error[0] and "Received:" in error[0], error
+    shutil.rmtree(preset)
+
+
 # ----------------------------------------------------------------------------- whom to follow
 WIDE = (800, 240)  # person A on x 0..320, person B on 320..640: B is nearer the centre (x = 400)
 

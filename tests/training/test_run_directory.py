@@ -194,3 +194,36 @@ def test_write_side_round_trips(tmp_path):
     assert run.export_head().read_bytes() == best.read_bytes()
     assert run.evaluation_dir("valid") == run.path / "evaluation" / "valid"
     assert sorted(item.name for item in run.path.iterdir() if item.name.startswith(".")) == []  # no temporary left
+
+
+def test_a_run_tells_a_preset_where_it_came_from_and_how_it_scored(trained):
+    from stadnet_keras.evaluation.evaluate import evaluate_run
+    from stadnet_keras.training.run_directory import open_run
+
+    root, embeddings, detector, config = trained
+    run = open_run(root / "train")
+    assert isinstance(run, RunDirectory)
+    report = evaluate_run(run.path, split="valid", out=run.evaluation_dir("valid"), timing_repeats=0)
+    about = run.model_metadata()
+    assert about["source"] == run.source() == {
+        "path": str(run.path.resolve()), "seed": config.training.seed, "git_commit": run.provenance()["git_commit"],
+        "trained_with": __version__, "started": run.provenance()["started"], "command": "pytest run directory"}
+    data = run.data()
+    assert about["training_data"]["embeddings"] == [str(embeddings)] and about["training_data"]["dataset"] == "custom"
+    assert about["training_data"]["train_samples"] == data["train_samples"] > 0
+    assert about["metrics"]["evaluation"]["valid"]["top1_accuracy"] == report["top1_accuracy"]
+    assert about["metrics"]["evaluation"]["valid"]["num_samples"] == report["num_samples"]
+    assert about["metrics"]["last_epoch"] == run.history()[-1]
+    assert run.model_files() == {"head": run.file("head.keras"), "static_detector": run.file("static_detector.keras")}
+    assert run.depth_weights() is None and run.depth_estimators() is None  # prepared with the shipped estimators
+
+
+def test_the_depth_weights_a_run_was_prepared_with(tmp_path):
+    run = RunDirectory(tmp_path / "run").create()
+    folder = tmp_path / "my_depth"
+    folder.mkdir()
+    run.write_data({"embeddings": [], "static_detector": None, "layout": "paper",
+                    "attributes": {"config": {"prepare": {"depth_weights": str(folder)}}}})
+    assert run.depth_weights() == folder
+    folder.rmdir()
+    _one_line(run.depth_weights, "prepared with the depth estimators in .*my_depth, which no longer exists", run.path)
