@@ -1,11 +1,13 @@
-"""``stadnet export``: a trained run as TensorFlow SavedModel, LiteRT / TFLite or ONNX, with a model card.
+"""``stadnet export``: a trained run as TensorFlow SavedModel, LiteRT / TFLite, ONNX or a preset, with a model card.
 
 The work is :func:`stadnet_keras.inference.export.export_run` (formats, file names, the
-model card and its parity check are described there); this module parses the command line.
+model card and its parity check are described there; the preset layout in
+:mod:`stadnet_keras.models.presets`); this module parses the command line.
 
 Example:
     ``stadnet export --run runs/demo/train --format onnx --part head --out exports/``
     ``stadnet export --run RUN --format tflite --part detector --quantize float16 --out exports/``
+    ``stadnet export --run RUN --format preset --out presets/`` (then ``--run presets/head.preset``)
 """
 
 from __future__ import annotations
@@ -18,12 +20,14 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     from stadnet_keras.inference.export import PARTS  # NumPy only, no TensorFlow
     from stadnet_keras.inference.export_formats import DEFAULT_OPSET, FORMATS, QUANTIZATIONS
 
-    parser.add_argument("--run", required=True, metavar="RUN", help="training run directory (head.keras, static_detector.keras, ...)")
+    parser.add_argument("--run", required=True, metavar="RUN",
+                        help="training run directory (head.keras, static_detector.keras, ...) or a preset")
     parser.add_argument("--format", required=True, choices=list(FORMATS),
                         help="; ".join(f"{name}: {FORMATS.help(name)}" for name in FORMATS))
     parser.add_argument("--out", required=True, metavar="DIR", help="folder for the exported model and its .card.json")
     parser.add_argument("--part", default="head", choices=PARTS,
-                        help="head (on precomputed embeddings), detector (one hand crop) or full (crops + pose); default head")
+                        help="head (on precomputed embeddings), detector (one hand crop) or full (crops + pose); default "
+                             "head (a preset holds all of them; the part is what its card's parity check runs)")
     parser.add_argument("--batch-size", type=int, default=None,
                         help="fixed batch size (tflite: default 1, it needs one; savedmodel / onnx: free by default)")
     parser.add_argument("--quantize", default=None, choices=QUANTIZATIONS,

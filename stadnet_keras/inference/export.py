@@ -151,15 +151,11 @@ _OUTPUT_MEANING = {
 
 
 def _run_info(artifacts) -> dict:
-    from stadnet_keras.training.run_directory import RunDirectory
+    from stadnet_keras.training.run_directory import open_run
 
-    run = RunDirectory(artifacts.run_dir)
-    info = run.provenance() if run.file(run.RUN_INFO).is_file() else {}
-    models = {}
-    for name, path in (("head", run.model_path()), ("static_detector", run.static_detector_path())):
-        models[name] = {"file": str(Path(path).resolve()), "sha256": file_sha256(path)}
-    return {"path": str(run.path.resolve()), "seed": info.get("seed"), "git_commit": info.get("git_commit"),
-            "trained_with": info.get("version"), "started": info.get("started"), "models": models}
+    run = open_run(artifacts.run_dir)
+    models = {name: {"file": str(Path(path).resolve()), "sha256": file_sha256(path)} for name, path in run.model_files().items()}
+    return {**run.source(), "models": models}
 
 
 def model_card(artifacts, part: str, format: str, path: Path, model, batch_size, quantize, opset) -> dict:
@@ -237,7 +233,8 @@ def export_run(run_dir, out_dir, format: str = "savedmodel", part: str = "head",
     name = part if quantize is None else f"{part}.{quantize}"
     path = Path(out_dir) / f"{name}{export_format(format).suffix}"
     metadata = {"part": part, "class_names": list(artifacts.class_names) if part != "detector" else None,
-                "static_class_names": list(artifacts.static_class_names), "stadnet_keras_card": card_path(path).name}
+                "static_class_names": list(artifacts.static_class_names), "stadnet_keras_card": card_path(path).name,
+                "source_run": str(Path(artifacts.run_dir).resolve())}
     export_model(model, path, format, batch_size=batch_size, quantize=quantize, opset=opset, metadata=metadata)
     card = model_card(artifacts, part, format, path, model, batch_size, quantize, opset)
     if verify:

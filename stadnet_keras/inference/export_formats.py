@@ -205,7 +205,7 @@ class SavedModelFormat(_Format):
             _write_savedmodel(model, folder, batch_size)
 
     def recognizes(self, path) -> bool:
-        return path.is_dir()  # any SavedModel folder, whatever its name
+        return (path / "saved_model.pb").is_file()  # any SavedModel folder, whatever its name
 
     def load(self, path, num_threads) -> Runtime:
         import tensorflow as tf
@@ -284,6 +284,64 @@ class OnnxFormat(_Format):
     def versions(self, opset) -> dict:
         return {"tf2onnx": _package_version("tf2onnx"), "onnx": _package_version("onnx"),
                 "onnxruntime": _package_version("onnxruntime"), "opset": int(opset)}
+
+
+@FORMATS.register("preset", help="a stadnet-keras preset folder (StaDNetHead.from_preset; predict / stream --run)")
+class PresetFormat(_Format):
+    """The whole run as a preset (:mod:`stadnet_keras.models.presets`), whatever the part.
+
+    It is written from the run or preset (``metadata["source_run"]``, :func:`~stadnet_keras.training.run_directory.open_run`):
+    head, static detector, class names, layout, the depth estimators the run's data were
+    prepared with (the shipped ones when it names none), and the run's source, training data
+    and metrics. ``metadata.json`` records the part, which the runtime runs with Keras.
+    """
+
+    suffix = ".preset"
+    title = "preset"
+
+    def write(self, model, path, batch_size, quantize, opset, metadata) -> None:
+        from stadnet_keras.depth.estimators import default_weights_directory
+        from stadnet_keras.models.presets import save_preset
+        from stadnet_keras.training.run_directory import open_run
+
+        if not metadata.get("source_run"):
+            raise ValueError(f"{path}: a preset is written from a run (export_run). Received: no source_run")
+        run = open_run(metadata["source_run"])
+        head = run.load_head()
+        save_preset(path, head, static_detector=run.load_static_detector(), class_names=run.class_names(head.num_classes),
+                    layout=run.layout(), depth_estimators=run.depth_weights() or default_weights_directory(),
+                    metadata={"part": metadata.get("part", "head"), **run.model_metadata()})
+
+    def recognizes(self, path) -> bool:
+        from stadnet_keras.models.presets import is_preset
+
+        return is_preset(path)
+
+    def load(self, path, num_threads) -> Runtime:
+        from stadnet_keras.models.presets import Preset
+        from stadnet_keras.models.stadnet import StaDNet
+
+        preset = Preset(path)
+        part = preset.metadata.get("part", "head")
+        if part == "detector":
+            model = preset.load_static_detector()
+        elif part == "full":
+            model = StaDNet.from_head(preset.load_head(), preset.load_static_detector())
+        else:
+            model = preset.load_head()
+        serve = _serving_function(model)
+
+        def run(arrays):
+            import keras
+
+            return {name: np.asarray(keras.ops.convert_to_numpy(value)) for name, value in serve(arrays).items()}
+
+        return Runtime(input_specs(model), sorted(model.output_names), run)
+
+    def versions(self, opset) -> dict:
+        from stadnet_keras.models.presets import PRESET_VERSION
+
+        return {"preset_version": PRESET_VERSION}
 
 
 def export_model(model, path, format: str, batch_size: int | None = None, quantize: str | None = None,

@@ -48,3 +48,15 @@ def test_bad_options_exit_2_with_one_line(tmp_path, run_dir, capsys, arguments, 
 def test_missing_run_exits_2(tmp_path, capsys):
     code = main(["export", "--run", str(tmp_path / "nope"), "--format", "savedmodel", "--out", str(tmp_path / "x")])
     assert code == 2 and "not a training run directory" in capsys.readouterr().err
+
+
+def test_export_a_preset_from_the_command_line(tmp_path, run_dir, capsys):
+    from stadnet_keras.models.stadnet import StaDNetHead
+
+    out = tmp_path / "presets"
+    assert main(["export", "--run", str(run_dir), "--format", "preset", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"{out / 'head.preset'}" in printed and "largest difference from Keras 0.00e+00" in printed
+    card = json.loads((out / "head.preset.card.json").read_text())
+    assert card["format"] == "preset" and card["parity"]["max_scaled_difference"] == {"dynamic_gesture": 0.0}
+    assert StaDNetHead.from_preset(out / "head.preset").num_classes == 4

@@ -185,3 +185,51 @@ def test_export_run_writes_a_model_card(tmp_path, tiny_run):
     assert card["parity"]["max_scaled_difference"]["dynamic_gesture"] <= card["parity"]["tolerance"] == 1e-4
     properties = {item.key: json.loads(item.value) for item in onnx.load(str(tmp_path / "head.onnx")).metadata_props}
     assert properties["class_names"] == card["class_names"] and properties["part"] == "head"
+
+
+def test_a_preset_export_holds_the_run_and_predicts_what_it_predicts(tmp_path, tiny_run, part="full"):
+    from stadnet_keras.depth.estimators import default_weights_directory
+    from stadnet_keras.inference import full_model_from_run, load_run
+    from stadnet_keras.models.presets import Preset
+    from stadnet_keras.models.stadnet import StaDNet, StaDNetHead
+
+    made, artifacts = tiny_run
+    card = export_run(made["run"], tmp_path, format="preset", part=part, artifacts=artifacts)
+    path = tmp_path / f"{part}.preset"
+    assert json.loads((tmp_path / f"{part}.preset.card.json").read_text()) == card
+    assert card["file"] == f"{part}.preset" and card["versions"]["preset_version"] == 1
+    assert card["source_run"]["models"]["head"]["file"] == str((made["run"] / "head.keras").resolve())
+    # the parity check ran the preset's part (loaded from the folder) against the run's: the same weights
+    assert max(card["parity"]["max_scaled_difference"].values()) <= 1e-6
+    assert load_exported(path).format == "preset" and sorted(load_exported(path).inputs) == ["left_hand", "pose",
+                                                                                            "right_hand"]
+    preset = Preset(path)
+    metadata = preset.metadata
+    assert metadata["part"] == part and metadata["source"]["seed"] == 7 and metadata["source"]["git_commit"] == "abc123"
+    assert preset.class_names() == artifacts.class_names and preset.layout() == artifacts.layout
+    assert sorted(item.name for item in (path / "depth").iterdir()) == sorted(
+        item.name for item in default_weights_directory().iterdir() if item.suffix in (".json", ".keras"))
+    # what predict / stream load from it: the run's models, names and settings, and its depth estimators
+    loaded = load_run(path)
+    assert (loaded.class_names, loaded.static_class_names, loaded.sequence_length, loaded.crop_size, loaded.layout) == (
+        artifacts.class_names, artifacts.static_class_names, artifacts.sequence_length, artifacts.crop_size,
+        artifacts.layout)
+    assert loaded.run_dir == path and loaded.depth_estimators is not None and artifacts.depth_estimators is None
+    inputs = sample_inputs(input_specs(artifacts.head, 2))
+    np.testing.assert_allclose(StaDNetHead.from_preset(path).predict_on_batch(inputs),
+                               artifacts.head.predict_on_batch(inputs), atol=1e-6, rtol=0)
+    videos = sample_inputs(input_specs(full_model_from_run(artifacts), 1))
+    expected = full_model_from_run(artifacts).predict_on_batch(videos)
+    for name, value in StaDNet.from_preset(path).predict_on_batch(videos).items():
+        np.testing.assert_allclose(value, expected[name], atol=1e-6, rtol=0)
+
+
+def test_exports_read_back_from_a_preset(tmp_path, tiny_run):
+    """`stadnet export --run PRESET`: the preset is a run for every format; the card names its source."""
+    made, artifacts = tiny_run
+    export_run(made["run"], tmp_path / "presets", format="preset", artifacts=artifacts)
+    assert sorted(load_exported(tmp_path / "presets" / "head.preset").inputs) == ["left_embedding", "pose", "right_embedding"]
+    card = export_run(tmp_path / "presets" / "head.preset", tmp_path / "again", format="tflite")
+    assert card["source_run"]["preset"] == str((tmp_path / "presets" / "head.preset").resolve())
+    assert card["source_run"]["seed"] == 7 and card["parity"]["max_scaled_difference"]["dynamic_gesture"] <= 1e-4
+    assert set(card["source_run"]["models"]) == {"head", "static_detector"}
