@@ -73,7 +73,7 @@ def test_the_package_registries_follow_their_protocols():
 
     assert list(BACKENDS) == ["mediapipe"]
     assert FORMAT_CHOICES == ("auto", "openpose", "mmpose", "mediapipe-json", "pose-format")
-    assert list(FORMATS) == ["savedmodel", "tflite", "onnx"]
+    assert list(FORMATS) == ["savedmodel", "tflite", "onnx", "preset"]
     for registry in (BACKENDS, POSE_FORMATS, FORMATS, COMMANDS):
         for name in registry:
             registry.get(name)  # imports it and checks every member of the registry's protocol

@@ -1,4 +1,4 @@
-"""Export a trained run for deployment: TensorFlow SavedModel, LiteRT (TFLite) and ONNX, each with a model card.
+"""Export a trained run for deployment: TensorFlow SavedModel, LiteRT (TFLite), ONNX or a preset, each with a model card.
 
 What is exported (``part``) and what it computes:
 
@@ -14,7 +14,7 @@ part          inputs (float32)                        outputs (float32)
               ``(B, T, 129)``                          ``(B, T, n_static)``
 ============  ======================================  =========================================
 
-The formats (``savedmodel``, ``tflite``, ``onnx``), how each is written and run, are
+The formats (``savedmodel``, ``tflite``, ``onnx``, ``preset``), how each is written and run, are
 registered in :data:`stadnet_keras.inference.export_formats.FORMATS`.
 
 Every export writes ``<part>.<format>.card.json`` next to the file: the inputs and outputs
@@ -207,7 +207,7 @@ def export_run(run_dir, out_dir, format: str = "savedmodel", part: str = "head",
         out_dir: folder for ``<part><suffix>`` and ``<part><suffix>.card.json``
             (``head.onnx``, ``head.onnx.card.json``; ``detector.savedmodel/``; quantised
             TFLite files are named ``<part>.<quantize>.tflite``).
-        format: a name of :data:`FORMATS` (``"savedmodel"``, ``"tflite"``, ``"onnx"``).
+        format: a name of :data:`FORMATS` (``"savedmodel"``, ``"tflite"``, ``"onnx"``, ``"preset"``).
         part: ``"head"``, ``"detector"`` or ``"full"``.
         batch_size: fixed batch size (TFLite: default 1; others: free by default).
         quantize: TFLite only: ``"float16"`` or ``"dynamic-int8"``.

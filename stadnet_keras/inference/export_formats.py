@@ -1,4 +1,4 @@
-"""Export formats: how a Keras model is written as TensorFlow SavedModel, LiteRT (TFLite) or ONNX, and run back.
+"""Export formats: how a Keras model is written as TensorFlow SavedModel, LiteRT (TFLite), ONNX or a preset, and run back.
 
 Each format is a class following :class:`ExportFormat` (how to write it, recognise it,
 run it with its own runtime, and which converter versions a model card records),
@@ -19,6 +19,10 @@ provide, and ``tf2onnx`` for ONNX):
 - ``onnx``: ``tf2onnx.convert.from_function`` on the same endpoint (opset 17 by default);
   the LSTM / GRU blocks become ONNX ``LSTM`` / ``GRU`` nodes; batch dimension free. The
   class names are also stored in the file's metadata (``metadata_props``).
+- ``preset``: the whole run (head, detector, class names, settings, depth estimators,
+  metadata) as a :mod:`stadnet_keras.models.presets` folder, whatever the part; run back
+  with Keras (the part recorded in its ``metadata.json``), so its parity check is the
+  preset loaded from disk against the run.
 
 NumPy at import; TensorFlow and the converters are imported when a format is written or run.
 

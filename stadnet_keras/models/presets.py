@@ -67,11 +67,29 @@ DETECTOR_WEIGHTS_FILE = "static_detector.weights.h5"
 CLASS_NAMES_FILE = "class_names.json"
 PREPROCESSING_FILE = "preprocessing.json"
 DEPTH_DIR = "depth"
+#: the registered name of the head class (``config.json``'s ``registered_name``)
+HEAD_CLASS = "stadnet_keras>StaDNetHead"
 #: the files every preset holds (the detector and the depth estimators are optional)
 REQUIRED_FILES = (METADATA_FILE, CONFIG_FILE, WEIGHTS_FILE, CLASS_NAMES_FILE, PREPROCESSING_FILE)
 #: the keys of ``metadata.json`` that :func:`save_preset` writes itself (never taken from ``metadata``)
 OWN_METADATA = ("format", "preset_version", "model_class", "stadnet_keras_version", "keras_version", "backend",
                 "date_saved", "parameter_count")
+
+
+def _is_head(model) -> bool:
+    """A StaDNetHead or its config (told by the registered name: this module never imports the models it stores)."""
+    if isinstance(model, dict):
+        return model.get("registered_name") == HEAD_CLASS
+    return keras.saving.get_registered_name(type(model)) == HEAD_CLASS
+
+
+def _is_detector(model) -> bool:
+    """A static detector's interface (one S x S x 3 image input; layers embedding and static_gesture), or a model config."""
+    if isinstance(model, dict):
+        return "class_name" in model and "config" in model
+    names = {layer.name for layer in getattr(model, "layers", [])}
+    shapes = [tuple(tensor.shape[1:]) for tensor in getattr(model, "inputs", None) or []]
+    return {"embedding", "static_gesture"} <= names and len(shapes) == 1 and len(shapes[0]) == 3 and shapes[0][-1] == 3
 
 
 def is_preset(path) -> bool:
@@ -139,15 +157,13 @@ def save_preset(path, model, static_detector=None, class_names=None, layout: str
     """
     from stadnet_keras import __version__
     from stadnet_keras.models.static_detector import static_class_names
-    from stadnet_keras.models.stadnet import StaDNet, StaDNetHead
 
     path = Path(path).expanduser()
-    if isinstance(model, StaDNet):
+    head = model
+    if hasattr(model, "to_head"):  # a StaDNet
         static_detector = model.static_detector if static_detector is None else static_detector
         head = model.to_head()
-    elif isinstance(model, StaDNetHead):
-        head = model
-    else:
+    if not _is_head(head):
         raise ValueError(f"save_preset: expected a StaDNetHead or a StaDNet. Received: {type(model).__name__} "
                          f"{getattr(model, 'name', '')!r}")
     names = [str(index) for index in range(head.num_classes)] if class_names is None else [str(n) for n in class_names]
@@ -208,18 +224,6 @@ def save_preset(path, model, static_detector=None, class_names=None, layout: str
 
 
 # --------------------------------------------------------------------------- reading
-def _is_head(model) -> bool:
-    from stadnet_keras.models.stadnet import StaDNetHead
-
-    return isinstance(model, StaDNetHead)
-
-
-def _is_detector(model) -> bool:
-    names = {layer.name for layer in getattr(model, "layers", [])}
-    shapes = [tuple(tensor.shape[1:]) for tensor in getattr(model, "inputs", None) or []]
-    return {"embedding", "static_gesture"} <= names and len(shapes) == 1 and len(shapes[0]) == 3 and shapes[0][-1] == 3
-
-
 class Preset:
     """A preset folder or ``.zip`` (the module docstring's layout), checked when opened.
 
@@ -300,7 +304,12 @@ class Preset:
         return document
 
     def _load_model(self, config_name: str, weights_name: str, what: str, check, expected: str):
+        """The model of ``config_name`` + ``weights_name``, built only when ``check(config)`` and checked with ``check(model)``."""
         config = read_json(self.file(config_name), f"the {what}'s config")
+        if not check(config):
+            found = (config.get("registered_name") or config.get("class_name")) if isinstance(config, dict) else config
+            raise ValueError(f"{self.file(config_name)}: the {what} cannot be built from its config: expected the "
+                             f"config of {expected}. Received: {str(found)[:100]!r}")
         if not self.file(weights_name).is_file():
             raise ValueError(f"{self.path}: no {weights_name} (the {what}'s weights). Received: {self._listing()}")
         try:
@@ -394,30 +403,10 @@ class Preset:
             raise ValueError(f"{self.path}: the preset's depth estimators cannot be loaded. Received: {error}") from None
 
 
-def load_preset_model(cls, path, **overrides):
-    """``cls.from_preset(path)``: the head of a preset, or (``cls`` a StaDNet) the full model of its head and detector.
-
-    Args:
-        cls: :class:`~stadnet_keras.models.stadnet.StaDNetHead` or :class:`~stadnet_keras.models.stadnet.StaDNet`.
-        path: a preset folder or ``.zip``.
-        **overrides: StaDNet only: constructor arguments to change (``sequence_length=None``).
-    """
-    from stadnet_keras.models.stadnet import StaDNet
-
-    preset = Preset(path)
-    head = preset.load_head()
-    if issubclass(cls, StaDNet):
-        return cls.from_head(head, preset.load_static_detector(), **overrides)
-    if overrides:
-        raise ValueError(f"{cls.__name__}.from_preset: no overrides for a head. Received: {sorted(overrides)}")
-    return head
-
-
 __all__ = [
     "PRESET_FORMAT",
     "PRESET_VERSION",
     "Preset",
     "is_preset",
-    "load_preset_model",
     "save_preset",
 ]

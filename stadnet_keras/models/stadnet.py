@@ -314,9 +314,15 @@ class _DynamicModel(keras.Model):
         full = StaDNet.from_preset("exports/head.preset", sequence_length=None)
         ```
         """
-        from stadnet_keras.models.presets import load_preset_model
+        from stadnet_keras.models.presets import Preset
 
-        return load_preset_model(cls, preset, **overrides)
+        preset = Preset(preset)
+        head = preset.load_head()
+        if issubclass(cls, StaDNet):
+            return cls.from_head(head, preset.load_static_detector(), **overrides)
+        if overrides:
+            raise ValueError(f"{cls.__name__}.from_preset: a head takes no overrides. Received: {sorted(overrides)}")
+        return head
 
     def save_to_preset(self, preset, static_detector=None, class_names=None, layout="paper", depth_estimators=None,
                        metadata=None):
