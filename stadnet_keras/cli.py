@@ -58,7 +58,7 @@ COMMANDS.register("demo", "stadnet_keras.commands.demo",
 COMMANDS.register("paper", "stadnet_keras.commands.paper",
                   help="the paper's pipeline on IsoGD or Praxis (make train-chalearn / train-praxis)")
 COMMANDS.register("export", "stadnet_keras.commands.export",
-                  help="a trained run as SavedModel, LiteRT/TFLite or ONNX, with a model card")
+                  help="a trained run as SavedModel, LiteRT/TFLite, ONNX or a preset, with a model card")
 
 
 def build_parser() -> argparse.ArgumentParser:

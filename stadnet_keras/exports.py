@@ -1,4 +1,4 @@
-"""Lazy public names for a package, and imports that wait for another library: ``import stadnet_keras`` does not start TensorFlow.
+"""Lazy public names and imports that wait for another library: `import stadnet_keras` starts no TensorFlow.
 
 A package lists ``{public name: module}`` and gets a module-level ``__getattr__`` that
 imports the module the first time the name is used (PEP 562), plus ``__dir__`` and

@@ -38,7 +38,9 @@ RUN/
 validation checkpoint of an unfinished run), else `checkpoints/last.keras` (an
 unfinished run before any best checkpoint). `checkpoints/pretrain.keras` is never used:
 it classifies the pre-training subset only. **Which detector**: `static_detector.keras`
-in the run, else the file `data.json` names under `static_detector`.
+in the run, else the file `data.json` names under `static_detector`. **A preset instead
+of a run** (`--run PRESET`): :func:`open_run` gives a
+:class:`~stadnet_keras.models.presets.Preset`, which has the same reader methods.
 
 **Checkpoints and `--resume`.** After every epoch the trainer writes the model, the best
 model, the state and the random state into a hidden temporary folder and publishes it as
