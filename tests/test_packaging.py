@@ -4,7 +4,8 @@ The wheel test builds the package from this checkout without build isolation (th
 locked setuptools and wheel are already installed, and tests use no network), checks its
 file list, installs it without ``-e`` and without dependencies into a throw-away venv
 that sees the locked packages of the running environment through a ``.pth`` line, and
-loads the shipped depth estimators from that install.
+loads the shipped depth estimators, every kind of saved model (after only ``import keras,
+stadnet_keras``) and a preset from that install.
 """
 
 from __future__ import annotations
@@ -56,10 +57,12 @@ def test_wheel_and_sdist_carry_the_depth_estimators(built):
     assert "requirements.lock" in members and "setup.py" in members
 
 
-@pytest.mark.slow
-def test_wheel_installed_without_editable_loads_the_shipped_estimators(built, tmp_path):
+@pytest.fixture(scope="module")
+def installed(built, tmp_path_factory):
+    """``(python, site-packages)`` of a throw-away venv holding the wheel (not editable) and seeing the locked
+    dependencies of this environment."""
     wheel, _ = built
-    venv = tmp_path / "venv"
+    venv = tmp_path_factory.mktemp("wheel_venv") / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     python = venv / "bin" / "python"
     target = Path(subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
@@ -71,6 +74,20 @@ def test_wheel_installed_without_editable_loads_the_shipped_estimators(built, tm
         [sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--target", str(target), str(wheel)],
         check=True, capture_output=True, timeout=300,
     )
+    return python, target
+
+
+def run_installed(installed, probe: str, cwd):
+    """Run ``probe`` with the installed wheel; nothing may point it back at this checkout."""
+    environment = {key: value for key, value in os.environ.items() if key not in ("STADNET_WEIGHTS", "PYTHONPATH")}
+    result = subprocess.run([str(installed[0]), "-c", probe], cwd=cwd, capture_output=True, text=True,
+                            env=environment, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return result.stdout.split()
+
+
+@pytest.mark.slow
+def test_wheel_installed_without_editable_loads_the_shipped_estimators(installed, tmp_path):
     probe = (
         "import numpy as np, stadnet_keras\n"
         "from stadnet_keras.depth.estimators import default_weights_directory, load_depth_estimators\n"
@@ -78,15 +95,46 @@ def test_wheel_installed_without_editable_loads_the_shipped_estimators(built, tm
         "print(default_weights_directory())\n"
         "print(load_depth_estimators().__class__.__name__)\n"
     )
-    # nothing may point the probe back at this checkout
-    environment = {key: value for key, value in os.environ.items() if key not in ("STADNET_WEIGHTS", "PYTHONPATH")}
-    result = subprocess.run([str(python), "-c", probe], cwd=tmp_path, capture_output=True, text=True,
-                            env=environment, timeout=300)
-    assert result.returncode == 0, result.stderr[-2000:]
-    package_file, weights_directory, loaded = result.stdout.split()[-3:]
+    package_file, weights_directory, loaded = run_installed(installed, probe, tmp_path)[-3:]
+    target = installed[1]
     assert Path(package_file).is_relative_to(target), package_file
     assert Path(weights_directory) == target / "stadnet_keras" / "_weights" / "depth"
     assert loaded == "DepthEstimators"
+
+
+@pytest.mark.slow
+def test_the_installed_wheel_loads_every_saved_kind_and_a_preset_after_one_import(installed, tmp_path):
+    """`import keras, stadnet_keras` then `keras.saving.load_model` for each kind of file, and
+    `StaDNetHead.from_preset` on a preset exported from a tiny run predicts what the run predicts."""
+    import numpy as np
+
+    from stadnet_keras.inference import load_run
+    from stadnet_keras.inference.export import export_run, sample_inputs
+    from stadnet_keras.inference.export_formats import input_specs
+    from stadnet_keras.models.stadnet import StaDNet
+    from tests.run_helpers import make_tiny_run
+
+    made = make_tiny_run(tmp_path)
+    artifacts = load_run(made["run"])
+    export_run(made["run"], tmp_path / "exports", format="preset", artifacts=artifacts, verify=False)
+    StaDNet.from_head(artifacts.head, artifacts.static_detector).save(tmp_path / "full.keras")
+    inputs = sample_inputs(input_specs(artifacts.head, 2))
+    np.savez(tmp_path / "inputs.npz", expected=artifacts.head.predict_on_batch(inputs), **inputs)
+    files = [made["run"] / "head.keras", made["run"] / "static_detector.keras", tmp_path / "full.keras",
+             made["depth_dir"] / "neck.keras"]
+    probe = (
+        "import keras, stadnet_keras, numpy as np\n"
+        f"for path in {[str(path) for path in files]!r}:\n"
+        "    print(type(keras.saving.load_model(path, safe_mode=True)).__name__)\n"
+        "from stadnet_keras import StaDNetHead\n"
+        f"head = StaDNetHead.from_preset({str(tmp_path / 'exports' / 'head.preset')!r})\n"
+        f"arrays = dict(np.load({str(tmp_path / 'inputs.npz')!r}))\n"
+        "expected = arrays.pop('expected')\n"
+        "print(stadnet_keras.__file__, float(np.abs(head.predict_on_batch(arrays) - expected).max()))\n"
+    )
+    *kinds, package_file, difference = run_installed(installed, probe, tmp_path)[-6:]
+    assert kinds == ["StaDNetHead", "StaticDetector", "StaDNet", "Functional"]
+    assert Path(package_file).is_relative_to(installed[1]) and float(difference) <= 1e-6
 
 
 def test_exactly_one_distribution_provides_cv2():
