@@ -297,7 +297,8 @@ class PresetFormat(_Format):
     It is written from the run or preset (``metadata["source_run"]``, :func:`~stadnet_keras.training.run_directory.open_run`):
     head, static detector, class names, layout, the depth estimators the run's data were
     prepared with (the shipped ones when it names none), and the run's source, training data
-    and metrics. ``metadata.json`` records the part, which the runtime runs with Keras.
+    and metrics; without a run, from the model given (a head, or a full model with its
+    detector). ``metadata.json`` records the part, which the runtime runs with Keras.
     """
 
     suffix = ".preset"
@@ -308,8 +309,10 @@ class PresetFormat(_Format):
         from stadnet_keras.models.presets import save_preset
         from stadnet_keras.training.run_directory import open_run
 
-        if not metadata.get("source_run"):
-            raise ValueError(f"{path}: a preset is written from a run (export_run). Received: no source_run")
+        if not metadata.get("source_run"):  # a model alone (export_model): what it holds, and the names given
+            part = metadata.get("part") or ("full" if hasattr(model, "to_head") else "head")
+            save_preset(path, model, class_names=metadata.get("class_names"), metadata={"part": part})
+            return
         run = open_run(metadata["source_run"])
         head = run.load_head()
         save_preset(path, head, static_detector=run.load_static_detector(), class_names=run.class_names(head.num_classes),

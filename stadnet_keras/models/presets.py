@@ -93,12 +93,12 @@ def _is_detector(model) -> bool:
 
 
 def is_preset(path) -> bool:
-    """Whether ``path`` is meant as a preset: a ``.zip`` file, or a folder holding ``metadata.json``
-    or ``config.json`` or named ``*.preset`` (a run directory holds ``config.yaml``, none of these)."""
+    """Whether ``path`` is meant as a preset: named ``*.preset`` or ``*.zip`` (existing or not), or a
+    folder holding ``metadata.json`` or ``config.json`` (a run directory holds ``config.yaml``, none of these)."""
     path = Path(path).expanduser()
-    if path.is_file():
-        return path.suffix.lower() == ".zip"
-    return path.is_dir() and (path.suffix == ".preset" or any((path / name).is_file() for name in (METADATA_FILE, CONFIG_FILE)))
+    if path.suffix.lower() in (".preset", ".zip"):
+        return True
+    return path.is_dir() and any((path / name).is_file() for name in (METADATA_FILE, CONFIG_FILE))
 
 
 # --------------------------------------------------------------------------- writing

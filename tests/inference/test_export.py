@@ -108,13 +108,26 @@ def test_quantized_tflite_head(tmp_path, head, quantize, weight_dtype):
 
 
 def test_export_options_are_checked(tmp_path, head):
-    with pytest.raises(ValueError, match="`format` must be one of savedmodel, tflite, onnx. Received: format='pt'"):
+    with pytest.raises(ValueError, match="`format` must be one of savedmodel, tflite, onnx, preset. Received: format='pt'"):
         export_model(head, tmp_path / "x", "pt")
     with pytest.raises(ValueError, match="quantisation is a TFLite option"):
         export_model(head, tmp_path / "x.onnx", "onnx", quantize="float16")
     with pytest.raises(ValueError, match="`batch_size` must be a positive integer"):
         export_model(head, tmp_path / "x.tflite", "tflite", batch_size=0)
     assert not list(tmp_path.iterdir())
+
+
+def test_a_model_alone_exports_as_a_preset(tmp_path, head):
+    import keras
+
+    path = export_model(head, tmp_path / "head.preset", "preset", metadata={"class_names": list("abcde")})
+    exported = load_exported(path)
+    assert exported.format == "preset" and exported.output_names == ["dynamic_gesture"]
+    assert parity(head, exported, head_inputs(head, 2))["dynamic_gesture"] <= 1e-6
+    assert json.loads((path / "class_names.json").read_text()) == list("abcde")
+    assert not (path / "static_detector.json").exists()  # a head-only preset
+    with pytest.raises(ValueError, match="expected a StaDNetHead or a StaDNet"):
+        export_model(keras.Sequential([keras.Input((3,)), keras.layers.Dense(2)]), tmp_path / "x.preset", "preset")
 
 
 @pytest.fixture(scope="module")

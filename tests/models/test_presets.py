@@ -192,4 +192,6 @@ def test_save_preset_refuses_what_it_cannot_describe(head, detector, tmp_path):
     with pytest.raises(ValueError) as error:
         StaDNetHead.from_preset(tmp_path / "nowhere")
     assert "preset not found" in one_line(error)
+    assert is_preset(tmp_path / "missing.preset") and is_preset(tmp_path / "missing.zip")  # `--run` says: not found
+    assert not is_preset(tmp_path / "run") and not is_preset(tmp_path)
     assert not (tmp_path / "x").exists()
