@@ -1,4 +1,4 @@
-"""Export formats: how a Keras model is written as TensorFlow SavedModel, LiteRT (TFLite) or ONNX, and run back.
+"""Export formats: how a Keras model is written as TensorFlow SavedModel, LiteRT (TFLite), ONNX or a preset, and run back.
 
 Each format is a class following :class:`ExportFormat` (how to write it, recognise it,
 run it with its own runtime, and which converter versions a model card records),
@@ -19,6 +19,10 @@ provide, and ``tf2onnx`` for ONNX):
 - ``onnx``: ``tf2onnx.convert.from_function`` on the same endpoint (opset 17 by default);
   the LSTM / GRU blocks become ONNX ``LSTM`` / ``GRU`` nodes; batch dimension free. The
   class names are also stored in the file's metadata (``metadata_props``).
+- ``preset``: the whole run (head, detector, class names, settings, depth estimators,
+  metadata) as a :mod:`stadnet_keras.models.presets` folder, whatever the part; run back
+  with Keras (the part recorded in its ``metadata.json``), so its parity check is the
+  preset loaded from disk against the run.
 
 NumPy at import; TensorFlow and the converters are imported when a format is written or run.
 
@@ -205,7 +209,7 @@ class SavedModelFormat(_Format):
             _write_savedmodel(model, folder, batch_size)
 
     def recognizes(self, path) -> bool:
-        return path.is_dir()  # any SavedModel folder, whatever its name
+        return (path / "saved_model.pb").is_file()  # any SavedModel folder, whatever its name
 
     def load(self, path, num_threads) -> Runtime:
         import tensorflow as tf
@@ -284,6 +288,67 @@ class OnnxFormat(_Format):
     def versions(self, opset) -> dict:
         return {"tf2onnx": _package_version("tf2onnx"), "onnx": _package_version("onnx"),
                 "onnxruntime": _package_version("onnxruntime"), "opset": int(opset)}
+
+
+@FORMATS.register("preset", help="a stadnet-keras preset folder (StaDNetHead.from_preset; predict / stream --run)")
+class PresetFormat(_Format):
+    """The whole run as a preset (:mod:`stadnet_keras.models.presets`), whatever the part.
+
+    It is written from the run or preset (``metadata["source_run"]``, :func:`~stadnet_keras.training.run_directory.open_run`):
+    head, static detector, class names, layout, the depth estimators the run's data were
+    prepared with (the shipped ones when it names none), and the run's source, training data
+    and metrics; without a run, from the model given (a head, or a full model with its
+    detector). ``metadata.json`` records the part, which the runtime runs with Keras.
+    """
+
+    suffix = ".preset"
+    title = "preset"
+
+    def write(self, model, path, batch_size, quantize, opset, metadata) -> None:
+        from stadnet_keras.depth.estimators import default_weights_directory
+        from stadnet_keras.models.presets import save_preset
+        from stadnet_keras.training.run_directory import open_run
+
+        if not metadata.get("source_run"):  # a model alone (export_model): what it holds, and the names given
+            part = metadata.get("part") or ("full" if hasattr(model, "to_head") else "head")
+            save_preset(path, model, class_names=metadata.get("class_names"), metadata={"part": part})
+            return
+        run = open_run(metadata["source_run"])
+        head = run.load_head()
+        save_preset(path, head, static_detector=run.load_static_detector(), class_names=run.class_names(head.num_classes),
+                    layout=run.layout(), depth_estimators=run.depth_weights() or default_weights_directory(),
+                    metadata={"part": metadata.get("part", "head"), **run.model_metadata()})
+
+    def recognizes(self, path) -> bool:
+        from stadnet_keras.models.presets import is_preset
+
+        return is_preset(path)
+
+    def load(self, path, num_threads) -> Runtime:
+        from stadnet_keras.models.presets import Preset
+        from stadnet_keras.models.stadnet import StaDNet
+
+        preset = Preset(path)
+        part = preset.metadata.get("part", "head")
+        if part == "detector":
+            model = preset.load_static_detector()
+        elif part == "full":
+            model = StaDNet.from_head(preset.load_head(), preset.load_static_detector())
+        else:
+            model = preset.load_head()
+        serve = _serving_function(model)
+
+        def run(arrays):
+            import keras
+
+            return {name: np.asarray(keras.ops.convert_to_numpy(value)) for name, value in serve(arrays).items()}
+
+        return Runtime(input_specs(model), sorted(model.output_names), run)
+
+    def versions(self, opset) -> dict:
+        from stadnet_keras.models.presets import PRESET_VERSION
+
+        return {"preset_version": PRESET_VERSION}
 
 
 def export_model(model, path, format: str, batch_size: int | None = None, quantize: str | None = None,
